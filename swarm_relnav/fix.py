@@ -22,13 +22,14 @@ quantisation and centre-estimate spread, `swarm_relnav.laser.centre`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from swarm_relnav.errors import InputError
-from swarm_relnav.rotation import rot_z, skew
+from swarm_relnav.jit import kernel, mm, mv
 
 __all__ = ["FixGeometry", "ObserverPose", "MountLike", "propagate_fix"]
 
@@ -50,6 +51,18 @@ def _cov(name: str, value: object) -> np.ndarray:
                          f"(or 3 variances)")
     P.setflags(write=False)
     return P
+
+
+@kernel
+def _rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@kernel
+def _scanner_pose(C_nb: np.ndarray, p_b_n: np.ndarray, C_bl: np.ndarray, r_l_b: np.ndarray,
+                  C_ts: np.ndarray, phi_s_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    return mm(mm(mm(C_nb, C_bl), _rot_z(phi_s_rad)), C_ts), p_b_n + mv(C_nb, r_l_b)
 
 
 @dataclass(frozen=True)
@@ -90,9 +103,10 @@ class ObserverPose:
         object.__setattr__(self, "cov_att_n", _cov("cov_att_n", self.cov_att_n))
 
     def scanner_pose(self, mount: MountLike) -> tuple[np.ndarray, np.ndarray]:
-        """``(C_ns, p_s_n)`` of the scanner on ``mount``."""
-        C_ns = self.C_nb @ mount.C_bl @ rot_z(self.phi_s_rad) @ mount.C_ts
-        return C_ns, self.p_b_n + self.C_nb @ mount.r_l_b
+        """``(C_ns, p_s_n)`` on ``mount``: ``C_nb C_bl Rz(φs) C_ts`` and ``p_b_n + C_nb r_l_b``."""
+        return _scanner_pose(self.C_nb, self.p_b_n, np.asarray(mount.C_bl, dtype=float),
+                             np.asarray(mount.r_l_b, dtype=float),
+                             np.asarray(mount.C_ts, dtype=float), float(self.phi_s_rad))
 
 
 @dataclass(frozen=True)
@@ -106,21 +120,33 @@ class FixGeometry:
     obs_p_n: np.ndarray
 
 
+@kernel
+def _chain(x_s: np.ndarray, cov_x_s: np.ndarray, C_ts: np.ndarray, C_bl: np.ndarray,
+           r_l_b: np.ndarray, C_nb: np.ndarray, phi_s_rad: float, sigma_phi_rad: float,
+           cov_att_n: np.ndarray, cov_pos_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``rel_g`` (3,) and ``cov_n`` (3, 3) of the chain in the module docstring."""
+    Rz = _rot_z(phi_s_rad)
+    x_t = mv(C_ts, x_s)
+    C_nl = mm(C_nb, C_bl)
+    rel_g = mv(C_nb, r_l_b) + mv(C_nl, mv(Rz, x_t))
+    C_ns = mm(mm(C_nl, Rz), C_ts)
+    j_phi = mv(C_nl, mv(Rz, np.array([-x_t[1], x_t[0], 0.0])))      # e_z × x_t
+    S = np.array([[0.0, -rel_g[2], rel_g[1]], [rel_g[2], 0.0, -rel_g[0]],
+                  [-rel_g[1], rel_g[0], 0.0]])                        # [rel_g ×]
+    cov = (mm(mm(C_ns, cov_x_s), C_ns.T) + sigma_phi_rad**2 * np.outer(j_phi, j_phi)
+           + mm(mm(S, cov_att_n), S.T) + cov_pos_n)
+    return rel_g, 0.5 * (cov + cov.T)
+
+
 def propagate_fix(x_s: np.ndarray, cov_x_s: np.ndarray, mount: MountLike,
                   pose: ObserverPose) -> FixGeometry:
     """Carry the centre estimate ``x_s`` (3,) with covariance ``cov_x_s`` (3, 3) to n.
 
     See the module docstring for the chain and its Jacobians.
     """
-    x_s = np.asarray(x_s, dtype=float)
-    Rz = rot_z(pose.phi_s_rad)
-    x_t = mount.C_ts @ x_s
-    C_nl = pose.C_nb @ mount.C_bl
-    rel_g = pose.C_nb @ mount.r_l_b + C_nl @ (Rz @ x_t)
-    C_ns = C_nl @ Rz @ mount.C_ts
-    j_phi = C_nl @ (Rz @ np.array([-x_t[1], x_t[0], 0.0]))          # e_z × x_t
-    S = skew(rel_g)
-    cov = (C_ns @ cov_x_s @ C_ns.T + pose.sigma_phi_rad**2 * np.outer(j_phi, j_phi)
-           + S @ pose.cov_att_n @ S.T + pose.cov_pos_n)
-    cov = 0.5 * (cov + cov.T)
+    rel_g, cov = _chain(np.asarray(x_s, dtype=float), np.asarray(cov_x_s, dtype=float),
+                        np.asarray(mount.C_ts, dtype=float), np.asarray(mount.C_bl, dtype=float),
+                        np.asarray(mount.r_l_b, dtype=float), pose.C_nb,
+                        float(pose.phi_s_rad), float(pose.sigma_phi_rad), pose.cov_att_n,
+                        pose.cov_pos_n)
     return FixGeometry(pose.p_b_n + rel_g, cov, rel_g, pose.p_b_n.copy())

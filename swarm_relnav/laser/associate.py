@@ -11,13 +11,78 @@ gets no UAV, or whose runner-up UAV is also in the gate and less than
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+from swarm_relnav.jit import kernel
 
 __all__ = ["UNKNOWN", "associate"]
 
 UNKNOWN = "unknown"
 _FORBIDDEN = 1e12
+
+
+@kernel
+def _mahalanobis2(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarray,
+                  uav_cov_n: np.ndarray) -> np.ndarray:
+    """``d²[k, j] = νᵀ (P_det,k + P_uav,j)⁻¹ ν`` with ``ν = p_det,k − p_uav,j``, (D, U).
+
+    Solved through the Cholesky factor of the 3×3 sum; inf where it is not
+    positive definite.
+    """
+    d2 = np.empty((det_p_n.shape[0], uav_p_n.shape[0]))
+    for k in range(det_p_n.shape[0]):
+        for j in range(uav_p_n.shape[0]):
+            S = det_cov_n[k] + uav_cov_n[j]
+            nu = det_p_n[k] - uav_p_n[j]
+            l00 = S[0, 0]
+            if not l00 > 0.0:
+                d2[k, j] = np.inf
+                continue
+            l00 = math.sqrt(l00)
+            l10, l20 = S[1, 0] / l00, S[2, 0] / l00
+            l11 = S[1, 1] - l10 * l10
+            if not l11 > 0.0:
+                d2[k, j] = np.inf
+                continue
+            l11 = math.sqrt(l11)
+            l21 = (S[2, 1] - l20 * l10) / l11
+            l22 = S[2, 2] - l20 * l20 - l21 * l21
+            if not l22 > 0.0:
+                d2[k, j] = np.inf
+                continue
+            l22 = math.sqrt(l22)
+            w0 = nu[0] / l00                                  # w = L⁻¹ ν, d² = |w|²
+            w1 = (nu[1] - l10 * w0) / l11
+            w2 = (nu[2] - l20 * w0 - l21 * w1) / l22
+            d2[k, j] = w0 * w0 + w1 * w1 + w2 * w2
+    return d2
+
+
+@kernel
+def _unambiguous(d2: np.ndarray, rows: np.ndarray, cols: np.ndarray, gate_chi2: float,
+                 ambiguity_chi2: float) -> np.ndarray:
+    """UAV per detection from the assigned pairs ``(rows, cols)``, -1 where unknown.
+
+    A pair counts if it is in the gate and no rival in the gate, for this
+    detection or for this UAV, comes within ``ambiguity_chi2`` of it.
+    """
+    out = np.full(d2.shape[0], -1, dtype=np.int64)
+    for i in range(rows.size):
+        k, j = rows[i], cols[i]
+        d_kj = d2[k, j]
+        if not d_kj <= gate_chi2:
+            continue
+        rivals = 0
+        for jj in range(d2.shape[1]):
+            rivals += jj != j and d2[k, jj] <= gate_chi2 and d2[k, jj] - d_kj < ambiguity_chi2
+        for kk in range(d2.shape[0]):
+            rivals += kk != k and d2[kk, j] <= gate_chi2 and d2[kk, j] - d_kj < ambiguity_chi2
+        if rivals == 0:
+            out[k] = j
+    return out
 
 
 def associate(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarray,
@@ -38,21 +103,14 @@ def associate(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarray,
     n_det, n_uav = len(det_p_n), len(uav_p_n)
     if n_det == 0 or n_uav == 0:
         return [-1] * n_det
-    nu = det_p_n[:, None, :] - uav_p_n[None, :, :]                    # (D, U, 3)
-    S_inv = np.linalg.inv(det_cov_n[:, None] + uav_cov_n[None, :])
-    d2 = np.einsum("dui,duij,duj->du", nu, S_inv, nu)
-    inside = d2 <= gate_chi2
-    if not inside.any():
-        return [-1] * n_det
-    rows, cols = linear_sum_assignment(np.where(inside, d2, _FORBIDDEN))
-    out = [-1] * n_det
-    for k, j in zip(rows.tolist(), cols.tolist(), strict=True):
-        if not inside[k, j]:
-            continue
-        # Any rival in the gate, for this detection or for this UAV, closer than the margin?
-        close_row = inside[k] & (d2[k] - d2[k, j] < ambiguity_chi2)
-        close_col = inside[:, j] & (d2[:, j] - d2[k, j] < ambiguity_chi2)
-        if close_row.sum() > 1 or close_col.sum() > 1:
-            continue
-        out[k] = j
-    return out
+    d2 = _mahalanobis2(np.asarray(det_p_n, dtype=float), np.asarray(det_cov_n, dtype=float),
+                       np.asarray(uav_p_n, dtype=float), np.asarray(uav_cov_n, dtype=float))
+    best = int(np.argmin(d2))
+    if not d2.flat[best] <= gate_chi2:
+        return [-1] * n_det                       # nothing in the gate
+    if n_det == 1 or n_uav == 1:
+        # With one row (or column) the least-cost assignment is its minimum.
+        rows, cols = np.array([best // n_uav]), np.array([best % n_uav])
+    else:
+        rows, cols = linear_sum_assignment(np.where(d2 <= gate_chi2, d2, _FORBIDDEN))
+    return _unambiguous(d2, rows, cols, float(gate_chi2), float(ambiguity_chi2)).tolist()

@@ -21,9 +21,12 @@ the current value.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from swarm_relnav.errors import InputError
+from swarm_relnav.jit import kernel
 
 __all__ = ["BackgroundModel"]
 
@@ -33,6 +36,36 @@ def _median3(r: np.ndarray) -> np.ndarray:
     left = np.concatenate([[np.inf], r[:-1]])
     right = np.concatenate([r[1:], [np.inf]])
     return np.maximum(np.minimum(left, r), np.minimum(np.maximum(left, r), right))
+
+
+@kernel
+def _classify_and_follow(ranges_m: np.ndarray, bg_m: np.ndarray, left_m: np.ndarray,
+                         right_m: np.ndarray, margin_m: float, sigma_margin_m: np.ndarray,
+                         alpha: float, farther: np.ndarray, learn_scans: int) -> np.ndarray:
+    """Foreground mask (R,) of a learned bin, and the bin's slow update (module docstring).
+
+    ``bg_m`` (this bin's background) and ``farther`` (scans in a row each ray
+    came back farther) are updated in place; ``left_m``/``right_m`` are the
+    neighbouring bins' backgrounds. NaN ranges count as no return (+inf).
+    """
+    fg = np.empty(ranges_m.size, dtype=np.bool_)
+    for i in range(ranges_m.size):
+        r = ranges_m[i]
+        if math.isnan(r):
+            r = math.inf
+        margin = max(margin_m, sigma_margin_m[i])
+        fg[i] = r < min(bg_m[i], left_m[i], right_m[i]) - margin
+        d = r - bg_m[i]                                   # NaN where both are inf
+        if abs(d) <= margin:
+            bg_m[i] += alpha * d
+        if d > margin:
+            farther[i] += 1
+            if farther[i] >= learn_scans:
+                bg_m[i] = r
+                farther[i] = 0
+        else:
+            farther[i] = 0
+    return fg
 
 
 class _Bin:
@@ -78,8 +111,7 @@ class BackgroundModel:
         self._bins.clear()
 
     def bin_of(self, phi_s_rad: float) -> int:
-        return int(np.floor(np.mod(phi_s_rad, 2.0 * np.pi) / (2.0 * np.pi) * self.n_bins)) \
-            % self.n_bins
+        return int(math.floor(phi_s_rad % math.tau / math.tau * self.n_bins)) % self.n_bins
 
     def ready(self, phi_s_rad: float) -> bool:
         b = self._bins.get(self.bin_of(phi_s_rad))
@@ -96,32 +128,19 @@ class BackgroundModel:
         b = self._bins.get(key)
         if b is None:
             b = self._bins[key] = _Bin(self.learn_scans, self.n_rays)
-        r = np.where(np.isnan(ranges_m), np.inf, ranges_m)
         if b.range_m is None:
-            b.buffer[b.count] = _median3(r)
+            b.buffer[b.count] = _median3(np.where(np.isnan(ranges_m), np.inf, ranges_m))
             b.count += 1
             if b.count == self.learn_scans:
                 b.range_m = b.buffer.min(axis=0)
                 b.buffer = None
             return None
         # A turning turret sweeps each bin: compare with the nearest static surface of
-        # the neighbouring learned bins too.
+        # the neighbouring learned bins too (a missing neighbour stands in as this bin).
         near_bins = [self._bins.get((key + k) % self.n_bins) for k in (-1, 1)]
-        ref = b.range_m
-        for nb in near_bins:
-            if nb is not None and nb.range_m is not None:
-                ref = np.minimum(ref, nb.range_m)
-        bg = b.range_m
-        margin = np.maximum(self.margin_m, sigma_margin_m)
-        with np.errstate(invalid="ignore"):
-            fg = r < ref - margin
-            d = r - bg                                   # NaN where both are inf
-            far = d > margin
-            near = np.abs(d) <= margin
-        bg += self.alpha * np.where(near, d, 0.0)
-        b.farther = np.where(far, b.farther + 1, 0)
-        reseed = b.farther >= self.learn_scans
-        if reseed.any():
-            bg[reseed] = r[reseed]
-            b.farther[reseed] = 0
-        return fg
+        refs = [nb.range_m if nb is not None and nb.range_m is not None else b.range_m
+                for nb in near_bins]
+        return _classify_and_follow(np.asarray(ranges_m, dtype=float), b.range_m, refs[0],
+                                    refs[1], self.margin_m,
+                                    np.asarray(sigma_margin_m, dtype=float), self.alpha,
+                                    b.farther, self.learn_scans)

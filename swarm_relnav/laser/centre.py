@@ -26,7 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .crosssection import plane_cut
+from swarm_relnav.jit import kernel
+
+from .crosssection import _EDGE_I, _EDGE_J, _plane_cut_kernel
 from .targets import _CORNER_SIGNS
 
 __all__ = ["CentreEstimate", "centroid_centre", "model_centre", "support_half_m"]
@@ -46,21 +48,106 @@ def support_half_m(C_sb: np.ndarray, half_m: np.ndarray) -> float:
     return float(np.abs(C_sb[2]) @ half_m)
 
 
+@kernel
 def _point_cov(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
-               sigma_theta_rad: float) -> np.ndarray:
-    """Σ over points of radial σ_r² u uᵀ + tangential (r σ_θ)² w wᵀ, (2, 2)."""
-    c, s = np.cos(theta_rad), np.sin(theta_rad)
-    radial = np.stack([c, s])
-    tangential = np.stack([-s, c])
-    return (radial * sigma_r_m**2) @ radial.T \
-        + (tangential * (ranges_m * sigma_theta_rad) ** 2) @ tangential.T
+               sigma_theta_rad: float) -> tuple[float, float, float]:
+    """Σ over points of radial σ_r² u uᵀ + tangential (r σ_θ)² w wᵀ: its (xx, xy, yy) terms.
+
+    ``u = (cos θ, sin θ)`` along the ray, ``w = (−sin θ, cos θ)`` across it.
+    """
+    xx = xy = yy = 0.0
+    for i in range(ranges_m.size):
+        c, s = math.cos(theta_rad[i]), math.sin(theta_rad[i])
+        radial = sigma_r_m[i] ** 2
+        tangential = (ranges_m[i] * sigma_theta_rad) ** 2
+        xx += radial * c * c + tangential * s * s
+        xy += (radial - tangential) * c * s
+        yy += radial * s * s + tangential * c * c
+    return xx, xy, yy
 
 
-def _embed(t: np.ndarray, cov2: np.ndarray, spread_m: float, across_m: float,
-           method: str) -> CentreEstimate:
-    cov = np.zeros((3, 3))
-    cov[:2, :2] = cov2 + spread_m**2 * np.eye(2)
-    cov[2, 2] = across_m**2
+@kernel
+def _mean_point(ranges_m: np.ndarray, theta_rad: np.ndarray) -> tuple[float, float]:
+    """Mean (x_s, y_s) of the hit points (m)."""
+    x = y = 0.0
+    for i in range(ranges_m.size):
+        x += ranges_m[i] * math.cos(theta_rad[i])
+        y += ranges_m[i] * math.sin(theta_rad[i])
+    return x / ranges_m.size, y / ranges_m.size
+
+
+@kernel
+def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, poly: np.ndarray,
+             rounds: int) -> tuple[bool, float, float]:
+    """Place the cut polygon ``poly`` (V, 2) so the rays hit it where they hit the UAV.
+
+    Ray i (direction ``u_i``) meets edge k (from vertex ``a_k`` along ``e_k``) of
+    the polygon shifted by ``t`` at range ``r̂ = ((a_k + t) × e_k) / (u_i × e_k)``
+    with edge parameter ``s = ((a_k + t) × u_i) / (u_i × e_k)`` in [0, 1]; the
+    nearest such hit is the predicted range. ``t`` moves by the mean of
+    measured minus predicted hit points over the rays that hit (the mean moves
+    one to one with ``t``, so each round is a Gauss-Newton step). Returns
+    ``(ok, t_x, t_y)``; not ok when no ray meets the polygon.
+    """
+    n, n_vert = ranges_m.size, poly.shape[0]
+    u0, u1 = np.cos(theta_rad), np.sin(theta_rad)
+    mx, my = _mean_point(ranges_m, theta_rad)
+    radius = 0.0
+    for k in range(n_vert):
+        radius += math.hypot(poly[k, 0], poly[k, 1])
+    radius /= n_vert
+    grow = 1.0 + 0.5 * radius / math.hypot(mx, my)
+    tx, ty = mx * grow, my * grow
+    for _ in range(rounds):
+        sx = sy = 0.0
+        m = 0
+        for i in range(n):
+            best = math.inf
+            for k in range(n_vert):
+                ax, ay = poly[k, 0] + tx, poly[k, 1] + ty
+                nxt = (k + 1) % n_vert
+                ex, ey = poly[nxt, 0] - poly[k, 0], poly[nxt, 1] - poly[k, 1]
+                den = u0[i] * ey - u1[i] * ex
+                if den == 0.0:
+                    continue                                # ray parallel to the edge
+                r_hat = (ax * ey - ay * ex) / den
+                s_par = (ax * u1[i] - ay * u0[i]) / den
+                if -1e-9 <= s_par <= 1.0 + 1e-9 and 0.0 < r_hat < best:
+                    best = r_hat
+            if best < math.inf:
+                m += 1
+                sx += ranges_m[i] * u0[i] - best * u0[i]
+                sy += ranges_m[i] * u1[i] - best * u1[i]
+        if m == 0:
+            return False, tx, ty
+        tx += sx / m
+        ty += sy / m
+    return True, tx, ty
+
+
+@kernel
+def _model_fit(ranges_m: np.ndarray, theta_rad: np.ndarray, C_sb: np.ndarray,
+               half_m: np.ndarray, d_m: float, rounds: int) -> tuple[bool, float, float]:
+    """`_fit_cut` of the cut through the box ``C_sb``, ``half_m`` offset by ``d_m`` along z_s."""
+    corners = np.empty((8, 3))
+    for c in range(8):
+        for a in range(3):
+            corners[c, a] = (C_sb[a, 0] * _CORNER_SIGNS[c, 0] * half_m[0]
+                             + C_sb[a, 1] * _CORNER_SIGNS[c, 1] * half_m[1]
+                             + C_sb[a, 2] * _CORNER_SIGNS[c, 2] * half_m[2])
+        corners[c, 2] += d_m
+    poly = _plane_cut_kernel(corners, _EDGE_I, _EDGE_J)
+    if poly.shape[0] < 3:
+        return False, 0.0, 0.0
+    return _fit_cut(ranges_m, theta_rad, poly, rounds)
+
+
+def _embed(t: tuple[float, float], cov2: tuple[float, float, float], n: int, spread_m: float,
+           across_m: float, method: str) -> CentreEstimate:
+    """Centre in s and its covariance: the point terms ``cov2`` / n², the spread, across."""
+    xx, xy, yy = (c / (n * n) for c in cov2)
+    var = spread_m**2
+    cov = np.array([[xx + var, xy, 0.0], [xy, yy + var, 0.0], [0.0, 0.0, across_m**2]])
     return CentreEstimate(np.array([t[0], t[1], 0.0]), cov, method)
 
 
@@ -80,10 +167,9 @@ def centroid_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.n
     across_m : float
         σ of the true centre across the plane (along z_s).
     """
-    n = ranges_m.size
-    t = np.array([(ranges_m * np.cos(theta_rad)).sum(), (ranges_m * np.sin(theta_rad)).sum()]) / n
-    cov2 = _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad) / n**2
-    return _embed(t, cov2, spread_m, across_m, "centroid")
+    return _embed(_mean_point(ranges_m, theta_rad),
+                  _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad), ranges_m.size,
+                  spread_m, across_m, "centroid")
 
 
 def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
@@ -115,34 +201,9 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
     """
     reach = support_half_m(C_sb, half_m)
     d = min(max(float(d_m), -0.9 * reach), 0.9 * reach)
-    corners = (_CORNER_SIGNS * half_m) @ C_sb.T
-    corners[:, 2] += d
-    poly = plane_cut(corners)
-    if poly is None:
+    ok, tx, ty = _model_fit(ranges_m, theta_rad, np.asarray(C_sb, dtype=float),
+                            np.asarray(half_m, dtype=float), d, rounds)
+    if not ok:
         return None
-    u0, u1 = np.cos(theta_rad), np.sin(theta_rad)
-    px, py = ranges_m * u0, ranges_m * u1
-    e = np.roll(poly, -1, axis=0) - poly                                # (V, 2) edges
-    den = u0[:, None] * e[None, :, 1] - u1[:, None] * e[None, :, 0]     # cross(u_i, e_k)
-    with np.errstate(divide="ignore"):
-        inv_den = 1.0 / den
-    base_r = poly[:, 0] * e[:, 1] - poly[:, 1] * e[:, 0]                # cross(a_k, e_k)
-    base_s = poly[None, :, 0] * u1[:, None] - poly[None, :, 1] * u0[:, None]
-    n = ranges_m.size
-    mean_pt = np.array([px.sum(), py.sum()]) / n
-    radius = float(np.hypot(poly[:, 0], poly[:, 1]).sum()) / len(poly)
-    t = mean_pt * (1.0 + 0.5 * radius / math.hypot(mean_pt[0], mean_pt[1]))
-    for _ in range(rounds):
-        # Ray i meets edge k of the polygon at t: range and edge parameter in [0, 1].
-        r_hat = (base_r + (t[0] * e[:, 1] - t[1] * e[:, 0])) * inv_den
-        s_par = (base_s + (t[0] * u1 - t[1] * u0)[:, None]) * inv_den
-        r_hat[(s_par < -1e-9) | (s_par > 1.0 + 1e-9) | (r_hat <= 0.0)] = np.inf
-        r_best = r_hat.min(axis=1)
-        hit = r_best < np.inf
-        if not hit.any():
-            return None
-        rh = r_best[hit]
-        m = np.count_nonzero(hit)
-        t = t + np.array([(px[hit] - rh * u0[hit]).sum(), (py[hit] - rh * u1[hit]).sum()]) / m
-    cov2 = _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad) / n**2
-    return _embed(t, cov2, spread_m, across_m, "model")
+    return _embed((tx, ty), _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad),
+                  ranges_m.size, spread_m, across_m, "model")

@@ -8,6 +8,7 @@ scans, that one included. Tracks unseen for N scans are dropped.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,11 +46,13 @@ class Confirmer:
         self.tracks = [t for t in self.tracks if scan_no - t.seen[-1] < self.n]
         out: list[tuple[Track, bool] | None] = [None] * len(p_n)
         if len(p_n) and self.tracks:
-            last = np.array([t.p_n for t in self.tracks])
-            dist = np.linalg.norm(p_n[:, None, :] - last[None, :, :], axis=2)
-            for flat in np.argsort(dist, axis=None):
-                k, j = divmod(int(flat), len(self.tracks))
-                if dist[k, j] > self.radius_m:
+            # Greedy nearest pairs first (a handful of candidates and tracks per scan).
+            pts = np.asarray(p_n, dtype=float).tolist()
+            last = [t.p_n.tolist() for t in self.tracks]
+            pairs = sorted((math.dist(p, q), k, j) for k, p in enumerate(pts)
+                           for j, q in enumerate(last))
+            for dist, k, j in pairs:
+                if dist > self.radius_m:
                     break
                 track = self.tracks[j]
                 if out[k] is not None or track.seen[-1] == scan_no:

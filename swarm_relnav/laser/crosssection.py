@@ -13,9 +13,12 @@ vectorised slab ray casting of `swarm_relnav.laser.raycast`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from swarm_relnav.jit import kernel
 
 from .geometry import ScanGeometry
 from .targets import Cuboid
@@ -41,31 +44,52 @@ class CrossSection:
     theta_hi_rad: float
 
 
+@kernel
+def _plane_cut_kernel(corners_s: np.ndarray, edge_i: np.ndarray,
+                      edge_j: np.ndarray) -> np.ndarray:
+    """Cut points of the plane z_s = 0 with the box edges, counter-clockwise, (V, 2).
+
+    An edge crossing the plane contributes its crossing; an edge lying in the
+    plane both corners; a corner touching it that corner. Repeated points are
+    dropped after sorting by angle about their mean.
+    """
+    pts = np.empty((4 * edge_i.size, 2))
+    n = 0
+    for e in range(edge_i.size):
+        a, b = corners_s[edge_i[e]], corners_s[edge_j[e]]
+        za, zb = a[2], b[2]
+        if (za <= 0.0) != (zb <= 0.0):
+            w = za / (za - zb)
+            pts[n, 0] = a[0] + w * (b[0] - a[0])
+            pts[n, 1] = a[1] + w * (b[1] - a[1])
+            n += 1
+        elif za == 0.0 and zb == 0.0:
+            pts[n, 0], pts[n, 1] = a[0], a[1]
+            pts[n + 1, 0], pts[n + 1, 1] = b[0], b[1]
+            n += 2
+        elif za == 0.0:
+            pts[n, 0], pts[n, 1] = a[0], a[1]
+            n += 1
+    if n < 3:
+        return pts[:0]
+    cx = pts[:n, 0].mean()
+    cy = pts[:n, 1].mean()
+    order = np.argsort(np.arctan2(pts[:n, 1] - cy, pts[:n, 0] - cx))
+    ring = pts[order]
+    keep = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        nxt = ring[(k + 1) % n]
+        keep[k] = math.hypot(nxt[0] - ring[k, 0], nxt[1] - ring[k, 1]) > 1e-12
+    return ring[keep]
+
+
 def plane_cut(corners_s: np.ndarray) -> np.ndarray | None:
     """Polygon (V, 2) where the plane z_s = 0 cuts a box with corners ``corners_s`` (8, 3).
 
     Vertices are (x_s, y_s) in m, counter-clockwise; None if the plane misses.
     Corner order as `Cuboid.corners_n` (edges join corners differing in one sign).
     """
-    zi, zj = corners_s[_EDGE_I, 2], corners_s[_EDGE_J, 2]
-    cross = (zi <= 0.0) != (zj <= 0.0)
-    on = (zi == 0.0) & (zj == 0.0)
-    if not (cross.any() or on.any()):
-        return None
-    w = zi[cross] / (zi[cross] - zj[cross])
-    a, b = corners_s[_EDGE_I[cross], :2], corners_s[_EDGE_J[cross], :2]
-    pts = a + w[:, None] * (b - a)
-    if on.any():
-        pts = np.concatenate([pts, corners_s[_EDGE_I[on], :2], corners_s[_EDGE_J[on], :2]])
-    touch = (zi == 0.0) & ~on
-    if touch.any():
-        pts = np.concatenate([pts, corners_s[_EDGE_I[touch], :2]])
-    if len(pts) < 3:
-        return None
-    centre = pts.mean(axis=0)
-    pts = pts[np.argsort(np.arctan2(pts[:, 1] - centre[1], pts[:, 0] - centre[0]))]
-    step = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
-    pts = pts[step > 1e-12]
+    pts = _plane_cut_kernel(np.ascontiguousarray(corners_s, dtype=float), _EDGE_I, _EDGE_J)
     return pts if len(pts) >= 3 else None
 
 

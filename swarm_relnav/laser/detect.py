@@ -31,6 +31,7 @@ import numpy as np
 
 from swarm_relnav.errors import InputError
 from swarm_relnav.fix import ObserverPose, propagate_fix
+from swarm_relnav.jit import kernel
 from swarm_relnav.rotation import quat_to_dcm
 from swarm_relnav.wire import NavState, RelativeFix
 
@@ -41,12 +42,14 @@ from .confirm import Confirmer
 from .geometry import ScanGeometry
 from .mount import TurretMount
 from .scan import LaserScan
-from .segment import min_rays, segment
+from .segment import candidate_groups
 from .targets import UAV_SIZE_M, Cuboid
 
 __all__ = ["DetectorConfig", "DetectorStats", "LaserDetector"]
 
 _QUAT_TOL = 1e-6
+_AXES = np.arange(3)
+_NO_MEMBERS = (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
 
 
 @dataclass(frozen=True)
@@ -133,12 +136,66 @@ class DetectorStats:
     by_method: dict[str, int] = field(default_factory=dict)
 
 
+@kernel
+def _pose_change(p0_n: np.ndarray, C0: np.ndarray, p_n: np.ndarray,
+                 C: np.ndarray) -> tuple[float, float]:
+    """Distance (m) and small rotation angle (rad, ‖C − C0‖_F / √2) between two poses."""
+    dist2 = 0.0
+    for i in range(3):
+        dist2 += (p_n[i] - p0_n[i]) ** 2
+    rot2 = 0.0
+    for i in range(3):
+        for j in range(3):
+            rot2 += (C[i, j] - C0[i, j]) ** 2
+    return math.sqrt(dist2), math.sqrt(0.5 * rot2)
+
+
 def _moved(ref: tuple[np.ndarray, np.ndarray], pose: ObserverPose) -> tuple[float, float]:
-    """Distance (m) and small rotation angle (rad, ‖C − C0‖_F / √2) from ``ref`` to ``pose``."""
-    p0, C0 = ref
-    dp = pose.p_b_n - p0
-    dC = pose.C_nb - C0
-    return math.sqrt(float(dp @ dp)), math.sqrt(0.5 * float(np.vdot(dC, dC)))
+    """Distance (m) and small rotation angle (rad) from ``ref`` to ``pose``."""
+    return _pose_change(ref[0], ref[1], pose.p_b_n, pose.C_nb)
+
+
+@kernel
+def _object_returns(ranges_m: np.ndarray, foreground: np.ndarray, range_lim_m: float,
+                    dirs_s: np.ndarray, C_ns: np.ndarray, p_s_n: np.ndarray,
+                    ground_d_m: float, ground_tol_m: float, member_p_n: np.ndarray,
+                    member_C_nb: np.ndarray, member_half_m: np.ndarray) -> tuple[np.ndarray, int]:
+    """Rays whose return may be a UAV, and the count of foreground returns before 3.–4.
+
+    A return (range below ``range_lim_m``, NaN is none) in the ``foreground``
+    is placed in n, ``p_s_n + C_ns (r d_s)``, and dropped if it lies within
+    ``ground_tol_m`` of the ground (``ground_d_m``; NaN: no ground) or inside
+    a known member's box (centre, rotation, half sizes already inflated).
+    """
+    idx = np.empty(ranges_m.size, dtype=np.int64)
+    n_fg = 0
+    n = 0
+    for i in range(ranges_m.size):
+        r = ranges_m[i]
+        if not (r < range_lim_m and foreground[i]):
+            continue
+        n_fg += 1
+        d0, d1, d2 = r * dirs_s[i, 0], r * dirs_s[i, 1], r * dirs_s[i, 2]
+        x0 = p_s_n[0] + C_ns[0, 0] * d0 + C_ns[0, 1] * d1 + C_ns[0, 2] * d2
+        x1 = p_s_n[1] + C_ns[1, 0] * d0 + C_ns[1, 1] * d1 + C_ns[1, 2] * d2
+        x2 = p_s_n[2] + C_ns[2, 0] * d0 + C_ns[2, 1] * d1 + C_ns[2, 2] * d2
+        if not math.isnan(ground_d_m) and x2 >= ground_d_m - ground_tol_m:
+            continue
+        inside = False
+        for k in range(member_p_n.shape[0]):
+            e0, e1, e2 = x0 - member_p_n[k, 0], x1 - member_p_n[k, 1], x2 - member_p_n[k, 2]
+            C = member_C_nb[k]
+            inside = True
+            for b in range(3):                    # body-frame offset C_bn (x - p) per axis
+                if abs(e0 * C[0, b] + e1 * C[1, b] + e2 * C[2, b]) > member_half_m[k, b]:
+                    inside = False
+                    break
+            if inside:
+                break
+        if not inside:
+            idx[n] = i
+            n += 1
+    return idx[:n], n_fg
 
 
 def _both_within(moved: tuple[float, float], limits: tuple[float, float]) -> bool:
@@ -191,6 +248,8 @@ class LaserDetector:
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._half = 0.5 * np.array(config.uav_size_m)
         self._diag_m = float(np.linalg.norm(config.uav_size_m))
+        self._across_m = self._diag_m / 2.0 / math.sqrt(3.0)
+        self._all_rays = np.ones(geometry.n_rays, dtype=bool)
         self._seq = 0
         # Ray indices behind each fix of the latest `process` call, in its order.
         self.last_fix_rays: list[np.ndarray] = []
@@ -259,55 +318,30 @@ class LaserDetector:
         self.last_fix_rays = []
         states = self._states(uav_states)
         r = scan.ranges_m
-        mask = r < geom.range_max_m - cfg.max_range_tol_m          # NaN compares False
         sigma_r = self.sigma_r_m(r)
+        fg = self._all_rays
         if cfg.background and self._stationary(pose):
             fg = self._background.foreground(r, pose.phi_s_rad, cfg.background_sigma_k * sigma_r)
             if fg is None:
                 self.stats.learning_scans += 1
                 return []
-            mask &= fg
-        if not mask.any():
-            self.stats.empty_scans += 1
-            self._confirmer.update(self._scan_no, np.empty((0, 3)))
-            return []
         C_ns, p_s_n = pose.scanner_pose(self.mount)
-        idx = np.flatnonzero(mask)
-        pts_n = p_s_n + (geom.dirs_s[idx] * r[idx, None]) @ C_ns.T
-        keep = np.ones(idx.size, dtype=bool)
-        if cfg.ground_d_m is not None:
-            keep &= pts_n[:, 2] < cfg.ground_d_m - cfg.ground_tol_m
-        for box in members:
-            local = np.abs((pts_n - box.p_n) @ box.C_nb)
-            keep &= ~np.all(local <= box.half_m + cfg.member_margin_m, axis=1)
-        mask[idx[~keep]] = False
-        idx = idx[keep]
+        if members:
+            m_p = np.array([b.p_n for b in members])
+            m_C = np.array([b.C_nb for b in members])
+            m_half = np.array([b.half_m for b in members]) + cfg.member_margin_m
+        else:
+            m_p, m_C, m_half = _NO_MEMBERS
+        idx, n_fg = _object_returns(
+            r, fg, geom.range_max_m - cfg.max_range_tol_m, geom.dirs_s, C_ns, p_s_n,
+            math.nan if cfg.ground_d_m is None else cfg.ground_d_m, cfg.ground_tol_m,
+            m_p, m_C, m_half)
+        if n_fg == 0:
+            self.stats.empty_scans += 1
         if idx.size < max(cfg.min_rays_floor, 1):
             self._confirmer.update(self._scan_no, np.empty((0, 3)))
             return []
-        if cfg.min_rays_floor >= 2 and cfg.max_gap_rays <= cfg.merge_gap_rays:
-            # A return with no other within merge_gap_rays + 1 rays is noise: it can
-            # neither be part of a segment of two nor be joined to one. Drop it here.
-            close = np.diff(idx) <= cfg.merge_gap_rays + 1
-            lone = ~(np.r_[False, close] | np.r_[close, False])
-            idx = idx[~lone]
-            # Any candidate has two consecutive returns closer than its largest extent.
-            xy = geom.cos_sin[:, idx] * r[idx]
-            reach = self._diag_m + cfg.extent_margin_m + 3.0 * cfg.sigma_far_m
-            if idx.size < 2 or not (np.hypot(*np.diff(xy, axis=1)) <= reach).any():
-                self._confirmer.update(self._scan_no, np.empty((0, 3)))
-                return []
-            mask[:] = False
-            mask[idx] = True
-        segs = segment(r, mask, geom.dtheta_rad, sigma_r, cfg.lambda_rad, cfg.max_gap_rays)
-        self.stats.segments += len(segs.start)
-        single = segs.stop - segs.start == 1
-        if single.any() and not single.all():
-            # A lone return (a short or random reading) inside a UAV would split it:
-            # drop lone returns and segment again, so the gap rule bridges them.
-            mask[segs.idx[segs.start[single]]] = False
-            segs = segment(r, mask, geom.dtheta_rad, sigma_r, cfg.lambda_rad, cfg.max_gap_rays)
-        cands = self._candidates(segs, r, sigma_r)
+        cands = self._candidates(r, idx, sigma_r)
         self.stats.candidates += len(cands)
         cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c in cands]).reshape(-1, 3)
         confirmed = [(rays, cen, track) for (rays, cen), (track, ok)
@@ -317,42 +351,23 @@ class LaserDetector:
             return []
         return self._fixes(scan, pose, C_ns, p_s_n, confirmed, states, r, sigma_r)
 
-    def _candidates(self, segs, r: np.ndarray, sigma_r: np.ndarray) -> list:
-        """Segments that pass the size tests, with their centroid centres.
+    def _candidates(self, r: np.ndarray, idx: np.ndarray, sigma_r: np.ndarray) -> list:
+        """Groups of the returns ``idx`` that pass the size tests, with their centroid centres.
 
-        Beam dropouts and short readings split one UAV into pieces: neighbours
-        within ``merge_gap_rays`` whose outer ends lie within the cuboid's
-        diagonal are joined first. All tests run on every segment at once.
+        Lone returns, segmentation, joining of split pieces and the size tests:
+        `swarm_relnav.laser.segment.candidate_groups`.
         """
         geom, cfg = self.geometry, self.config
-        n_seg = len(segs.start)
-        if n_seg == 0:
-            return []
-        idx = segs.idx
-        first, last = idx[segs.start], idx[segs.stop - 1]
-        xy = geom.cos_sin[:, idx] * r[idx]                          # (2, M) points in s
-        limit = self._diag_m + cfg.extent_margin_m
-        if n_seg > 1:
-            a, b = xy[:, segs.start[:-1]], xy[:, segs.stop[1:] - 1]
-            join = (first[1:] - last[:-1] <= cfg.merge_gap_rays + 1) & \
-                (np.hypot(*(b - a)) <= limit)
-            heads = np.flatnonzero(np.r_[True, ~join])
-        else:
-            heads = np.zeros(1, dtype=int)
-        g_start = segs.start[heads]
-        g_stop = np.r_[segs.start[heads[1:]], idx.size]
-        count = g_stop - g_start
-        mean_r = np.add.reduceat(r[idx], g_start) / count
-        need = min_rays(mean_r, geom.dtheta_rad, min(cfg.uav_size_m), cfg.min_rays_fraction,
-                        cfg.min_rays_floor)
-        extent = np.hypot(*(xy[:, g_stop - 1] - xy[:, g_start]))
-        ok = (count >= need) & (extent <= limit + 3.0 * sigma_r[idx[g_start]])
+        idx, g_start, g_stop, n_segments = candidate_groups(
+            r, idx, geom.cos_sin, sigma_r, geom.dtheta_rad, cfg.lambda_rad, cfg.max_gap_rays,
+            cfg.merge_gap_rays, self._diag_m + cfg.extent_margin_m, min(cfg.uav_size_m),
+            cfg.min_rays_fraction, cfg.min_rays_floor)
+        self.stats.segments += n_segments
         out = []
-        across = self._diag_m / 2.0 / math.sqrt(3.0)
-        for k in np.flatnonzero(ok).tolist():
-            rays = idx[g_start[k]:g_stop[k]]
+        for a, b in zip(g_start.tolist(), g_stop.tolist(), strict=True):
+            rays = idx[a:b]
             cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
-                                  self._sigma_theta, cfg.centroid_spread_m, across)
+                                  self._sigma_theta, cfg.centroid_spread_m, self._across_m)
             out.append((rays, cen))
         return out
 
@@ -366,8 +381,8 @@ class LaserDetector:
         det_cov = np.array([c.cov_n for c in chain])
         t_mid = sum(times) / len(times)               # all hits of one scan: within 25 ms
         uav_p = np.array([s.p_n + s.v_n * (t_mid - s.t) for s in states]).reshape(-1, 3)
-        uav_cov = np.array([np.diag(np.asarray(s.pos_std_m, float) ** 2)
-                            for s in states]).reshape(-1, 3, 3)
+        uav_cov = np.zeros((len(states), 3, 3))
+        uav_cov[:, _AXES, _AXES] = np.array([s.pos_std_m for s in states]).reshape(-1, 3) ** 2
         match = associate(det_p, det_cov, uav_p, uav_cov, cfg.gate_chi2, cfg.ambiguity_chi2)
         fixes = []
         self.last_fix_rays = [rays for rays, _, _ in confirmed]

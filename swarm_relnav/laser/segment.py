@@ -20,11 +20,14 @@ only if its end points lie no farther apart than the cuboid's diagonal
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Segments", "min_rays", "segment"]
+from swarm_relnav.jit import kernel
+
+__all__ = ["Segments", "candidate_groups", "min_rays", "segment"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,32 @@ def min_rays(range_m: np.ndarray, dtheta_rad: float, smallest_edge_m: float,
     return np.maximum(floor_rays, np.floor(fraction * expected)).astype(int)
 
 
+@kernel
+def _breaks(ranges_m: np.ndarray, idx: np.ndarray, dtheta_rad: float, sigma_r_m: np.ndarray,
+            lambda_rad: float, max_gap_rays: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(start, stop)`` of the segments of the returns ``idx`` (the module's Eq. 8 rule)."""
+    n = idx.size
+    start = np.empty(n, dtype=np.int64)
+    stop = np.empty(n, dtype=np.int64)
+    if n == 0:
+        return start, stop
+    k = 0
+    start[0] = 0
+    for i in range(n - 1):
+        a, b = idx[i], idx[i + 1]
+        gap = b - a
+        dphi = gap * dtheta_rad
+        r0, r1 = ranges_m[a], ranges_m[b]
+        dist2 = r0 * r0 + r1 * r1 - 2.0 * r0 * r1 * math.cos(dphi)
+        d_max = r0 * math.sin(dphi) / math.sin(lambda_rad - dphi) + 3.0 * sigma_r_m[a]
+        if gap > max_gap_rays + 1 or dphi >= lambda_rad or not dist2 <= d_max * d_max:
+            stop[k] = i + 1
+            k += 1
+            start[k] = i + 1
+    stop[k] = n
+    return start[:k + 1], stop[:k + 1]
+
+
 def segment(ranges_m: np.ndarray, mask: np.ndarray, dtheta_rad: float, sigma_r_m: np.ndarray,
             lambda_rad: float, max_gap_rays: int) -> Segments:
     """Split the returns selected by ``mask`` into segments (module docstring).
@@ -68,18 +97,83 @@ def segment(ranges_m: np.ndarray, mask: np.ndarray, dtheta_rad: float, sigma_r_m
         Missing rays tolerated inside one segment.
     """
     idx = np.flatnonzero(mask)
-    if idx.size == 0:
-        empty = np.empty(0, dtype=int)
-        return Segments(idx, empty, empty)
-    r = ranges_m[idx]
-    gap = np.diff(idx)
-    dphi = gap * dtheta_rad
-    r0, r1 = r[:-1], r[1:]
-    dist2 = r0 * r0 + r1 * r1 - 2.0 * r0 * r1 * np.cos(dphi)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d_max = r0 * np.sin(dphi) / np.sin(lambda_rad - dphi) + 3.0 * sigma_r_m[idx[:-1]]
-    brk = (gap > max_gap_rays + 1) | ~(dist2 <= d_max * d_max) | (dphi >= lambda_rad)
-    cut = np.flatnonzero(brk) + 1
-    start = np.concatenate([[0], cut])
-    stop = np.concatenate([cut, [idx.size]])
+    start, stop = _breaks(np.asarray(ranges_m, dtype=float), idx, float(dtheta_rad),
+                          np.asarray(sigma_r_m, dtype=float), float(lambda_rad),
+                          int(max_gap_rays))
     return Segments(idx, start, stop)
+
+
+@kernel
+def _drop(idx: np.ndarray, start: np.ndarray, stop: np.ndarray, single: bool) -> np.ndarray:
+    """The returns of ``idx`` outside the one-ray (``single``) or in the longer segments."""
+    keep = np.zeros(idx.size, dtype=np.bool_)
+    for k in range(start.size):
+        if (stop[k] - start[k] == 1) != single:
+            keep[start[k]:stop[k]] = True
+    return idx[keep]
+
+
+@kernel
+def candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
+                     sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
+                     max_gap_rays: int, merge_gap_rays: int, limit_m: float,
+                     smallest_edge_m: float, fraction: float,
+                     floor_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Groups of returns that may be a UAV: ``(idx, g_start, g_stop, n_segments)``.
+
+    Group ``k`` is ``idx[g_start[k]:g_stop[k]]`` (ray indices). From the
+    returns ``idx`` (foreground, in scan order):
+
+    1. a return with no other within ``merge_gap_rays + 1`` rays is noise: it
+       can neither be part of a segment of two nor be joined to one (only
+       when ``floor_rays >= 2`` and ``max_gap_rays <= merge_gap_rays``);
+    2. segmentation (`segment`); ``n_segments`` counts these segments;
+    3. a lone return inside a UAV (a short or random reading) would split it:
+       one-ray segments are dropped and the rest segmented again, so that the
+       gap rule bridges them;
+    4. beam dropouts split one UAV into pieces: neighbours within
+       ``merge_gap_rays`` whose outer end points lie within ``limit_m`` (the
+       cuboid's diagonal with slack) are joined;
+    5. a group is kept if it has at least `min_rays` rays at its mean range and
+       its end points lie within ``limit_m`` plus 3 σ_r.
+
+    ``cos_sin`` (2, R) are the ray directions in s.
+    """
+    if floor_rays >= 2 and max_gap_rays <= merge_gap_rays and idx.size > 0:
+        close = np.zeros(idx.size, dtype=np.bool_)
+        for i in range(idx.size - 1):
+            if idx[i + 1] - idx[i] <= merge_gap_rays + 1:
+                close[i] = close[i + 1] = True
+        idx = idx[close]
+    start, stop = _breaks(ranges_m, idx, dtheta_rad, sigma_r_m, lambda_rad, max_gap_rays)
+    n_segments = start.size
+    n_single = 0
+    for k in range(n_segments):
+        n_single += stop[k] - start[k] == 1
+    if 0 < n_single < n_segments:
+        idx = _drop(idx, start, stop, True)
+        start, stop = _breaks(ranges_m, idx, dtheta_rad, sigma_r_m, lambda_rad, max_gap_rays)
+    x = cos_sin[0, idx] * ranges_m[idx]
+    y = cos_sin[1, idx] * ranges_m[idx]
+    g_start = np.empty(start.size, dtype=np.int64)
+    g_stop = np.empty(start.size, dtype=np.int64)
+    n_groups = 0
+    k = 0
+    while k < start.size:
+        a = start[k]
+        b = stop[k]
+        while (k + 1 < start.size and idx[start[k + 1]] - idx[stop[k] - 1] <= merge_gap_rays + 1
+               and math.hypot(x[stop[k + 1] - 1] - x[start[k]],
+                              y[stop[k + 1] - 1] - y[start[k]]) <= limit_m):
+            k += 1
+            b = stop[k]
+        k += 1
+        count = b - a
+        mean_r = ranges_m[idx[a:b]].sum() / count
+        need = max(floor_rays, math.floor(fraction * smallest_edge_m / (mean_r * dtheta_rad)))
+        extent = math.hypot(x[b - 1] - x[a], y[b - 1] - y[a])
+        if count >= need and extent <= limit_m + 3.0 * sigma_r_m[idx[a]]:
+            g_start[n_groups] = a
+            g_stop[n_groups] = b
+            n_groups += 1
+    return idx, g_start[:n_groups], g_stop[:n_groups], n_segments
