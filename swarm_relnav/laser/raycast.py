@@ -1,6 +1,6 @@
 """Exact ray casting of scan rays against cuboids and a flat ground (paper §2).
 
-Every candidate (ray, box) pair is intersected at once by the slab method
+Every candidate (ray, box) pair is intersected by the slab method
 (Kay & Kajiya 1986; Williams et al. 2005): in the box's body frame a ray
 ``o_b + t·d_b`` lies inside the box for ``t`` in the intersection of the three
 intervals ``[(-h_i - o_i)/d_i, (h_i - o_i)/d_i]``. Boxes are closed: a ray
@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from swarm_relnav.jit import kernel
+
 __all__ = ["cast_groups"]
 
 # Replaces an exactly-zero direction component: keeps the slab arithmetic
@@ -30,29 +32,62 @@ __all__ = ["cast_groups"]
 _TINY = 1e-300
 
 
-def _candidates(theta1_rad: float, dtheta_rad: float, group_bounds: list[int],
-                c_s: np.ndarray, radius_m: list[float]) -> tuple[list[int], list[int], list[int]]:
-    """Ray spans that the bounding-sphere cull keeps: (start ray, ray count, group·K + box).
+@kernel
+def _slab_span(best: np.ndarray, cos_sin: np.ndarray, i0: int, i1: int, ex_b: np.ndarray,
+               ey_b: np.ndarray, lo_num: np.ndarray, hi_num: np.ndarray) -> None:
+    """Nearest entry into one box of rays ``i0..i1``, folded into ``best`` in place.
 
-    ``c_s`` (G, K, 3) are the box centres in s, ``radius_m`` the K bounding radii.
+    In the box frame the ray direction is ``d_b = x_s,b cos θ + y_s,b sin θ``;
+    ``lo_num = -h - o_b`` and ``hi_num = h - o_b`` with the scanner origin
+    ``o_b``. Adding ``_TINY`` leaves every non-zero component unchanged and
+    turns an exact zero into the limit d → 0+. A box around the scanner
+    itself is not seen (its entry lies behind the ray).
     """
-    n_boxes = len(radius_m)
+    for i in range(i0, i1 + 1):
+        c, s = cos_sin[0, i], cos_sin[1, i]
+        t_near, t_far = -math.inf, math.inf
+        for a in range(3):
+            inv = 1.0 / (ex_b[a] * c + ey_b[a] * s + _TINY)
+            lo, hi = lo_num[a] * inv, hi_num[a] * inv
+            t_near = max(t_near, min(lo, hi))
+            t_far = min(t_far, max(lo, hi))
+        if t_near <= t_far and t_near > 0.0 and t_near < best[i]:
+            best[i] = t_near
+
+
+@kernel
+def _cast(theta1_rad: float, dtheta_rad: float, cos_sin: np.ndarray, bounds: np.ndarray,
+          C_ns: np.ndarray, p_s_n: np.ndarray, box_p_n: np.ndarray, box_C_nb: np.ndarray,
+          box_half_m: np.ndarray, box_radius_m: np.ndarray, ground_d_m: float) -> np.ndarray:
+    """`cast_groups` (NaN ``ground_d_m``: no ground)."""
+    n_rays = cos_sin.shape[1]
+    best = np.full(n_rays, np.inf)
     two_pi = 2.0 * math.pi
     inv_step = 1.0 / dtheta_rad
-    starts: list[int] = []
-    counts: list[int] = []
-    owners: list[int] = []
-    for g, rows in enumerate(c_s.tolist()):
-        first, last = group_bounds[g], group_bounds[g + 1] - 1
-        for k, (x, y, z) in enumerate(rows):
-            r_cut2 = radius_m[k] ** 2 - z * z
+    for g in range(bounds.size - 1):
+        first, last = bounds[g], bounds[g + 1] - 1
+        C = C_ns[g]
+        for k in range(box_p_n.shape[1]):
+            rel = box_p_n[g, k] - p_s_n[g]
+            # Box centre in s, C_sn rel.
+            x = C[0, 0] * rel[0] + C[1, 0] * rel[1] + C[2, 0] * rel[2]
+            y = C[0, 1] * rel[0] + C[1, 1] * rel[1] + C[2, 1] * rel[2]
+            z = C[0, 2] * rel[0] + C[1, 2] * rel[1] + C[2, 2] * rel[2]
+            r_cut2 = box_radius_m[k] ** 2 - z * z
             if r_cut2 < 0.0:
                 continue                                   # sphere misses the plane
+            # The scan-plane axes and the box centre seen from the scanner, in b.
+            B = box_C_nb[g, k]
+            ex_b, ey_b, lo_num, hi_num = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+            for a in range(3):
+                ex_b[a] = B[0, a] * C[0, 0] + B[1, a] * C[1, 0] + B[2, a] * C[2, 0]
+                ey_b[a] = B[0, a] * C[0, 1] + B[1, a] * C[1, 1] + B[2, a] * C[2, 1]
+                c_b = B[0, a] * rel[0] + B[1, a] * rel[1] + B[2, a] * rel[2]
+                lo_num[a] = c_b - box_half_m[k, a]
+                hi_num[a] = c_b + box_half_m[k, a]
             q2 = x * x + y * y
             if q2 <= r_cut2:                               # scanner inside the sphere
-                starts.append(first)
-                counts.append(last - first + 1)
-                owners.append(g * n_boxes + k)
+                _slab_span(best, cos_sin, first, last, ex_b, ey_b, lo_num, hi_num)
                 continue
             width = 2.0 * math.asin(math.sqrt(r_cut2 / q2))
             lo = (math.atan2(y, x) - 0.5 * width - theta1_rad) % two_pi
@@ -60,32 +95,18 @@ def _candidates(theta1_rad: float, dtheta_rad: float, group_bounds: list[int],
             i0 = max(int(lo * inv_step), first)
             i1 = min(int((lo + width) * inv_step) + 1, last)
             if i1 >= i0:
-                starts.append(i0)
-                counts.append(i1 - i0 + 1)
-                owners.append(g * n_boxes + k)
+                _slab_span(best, cos_sin, i0, i1, ex_b, ey_b, lo_num, hi_num)
             if lo + width > two_pi - dtheta_rad:           # the sector wraps past θ_1
                 i1 = min(int((lo + width - two_pi) * inv_step) + 1, last)
                 if i1 >= first:
-                    starts.append(first)
-                    counts.append(i1 - first + 1)
-                    owners.append(g * n_boxes + k)
-    return starts, counts, owners
-
-
-def _slab(lo_num: np.ndarray, hi_num: np.ndarray, d_b: np.ndarray) -> np.ndarray:
-    """Entry range along rays into boxes, inf on a miss.
-
-    ``lo_num = -h - o_b`` and ``hi_num = h - o_b`` and the ray directions
-    ``d_b`` are (3, P), axis first. Adding ``_TINY`` leaves every non-zero
-    component unchanged and turns an exact zero into the limit d → 0+. A box
-    around the scanner itself is not seen (its entry lies behind the ray).
-    """
-    inv = 1.0 / (d_b + _TINY)
-    lo = lo_num * inv
-    hi = hi_num * inv
-    t_near = np.minimum(lo, hi).max(axis=0)
-    t_far = np.maximum(lo, hi).min(axis=0)
-    return np.where((t_near <= t_far) & (t_near > 0.0), t_near, np.inf)
+                    _slab_span(best, cos_sin, first, i1, ex_b, ey_b, lo_num, hi_num)
+        if not math.isnan(ground_d_m):
+            h = ground_d_m - p_s_n[g, 2]
+            for i in range(first, last + 1):
+                dz = C[2, 0] * cos_sin[0, i] + C[2, 1] * cos_sin[1, i]
+                if dz * h > 0.0 and h / dz < best[i]:
+                    best[i] = h / dz
+    return best
 
 
 def cast_groups(theta1_rad: float, dtheta_rad: float, dirs_s: np.ndarray,
@@ -123,39 +144,6 @@ def cast_groups(theta1_rad: float, dtheta_rad: float, dirs_s: np.ndarray,
         Range (m) to the nearest hit at ``t > 0``; inf where nothing is hit.
         No sensor range limits are applied here.
     """
-    n_rays = dirs_s.shape[1]
-    n_groups, n_boxes = box_p_n.shape[:2]
-    best = np.full(n_rays, np.inf)
-    if n_boxes > 0:
-        rel_n = box_p_n - p_s_n[:, None, :]                         # (G, K, 3)
-        c_s = rel_n @ C_ns                                          # rows: C_sn · rel_n
-        starts, counts, owners = _candidates(theta1_rad, dtheta_rad, group_bounds, c_s,
-                                             box_radius_m.tolist())
-        if starts:
-            # Per (group, box), in the box frame b: the scan-plane axes x_s, y_s
-            # and the box centre seen from the scanner, C_bn · rel_n.
-            basis = np.empty((n_groups, n_boxes, 3, 3))
-            basis[..., :2] = C_ns[:, None, :, :2]
-            basis[..., 2] = rel_n
-            in_b = (np.swapaxes(box_C_nb, -1, -2) @ basis).reshape(-1, 3, 3)[owners]
-            half = box_half_m[np.asarray(owners) % n_boxes]
-            table = np.concatenate([in_b[:, :, 0], in_b[:, :, 1], in_b[:, :, 2] - half,
-                                    in_b[:, :, 2] + half], axis=1).T   # (12, spans)
-            ray_idx = np.concatenate([np.arange(a, a + c) for a, c in zip(starts, counts,
-                                                                          strict=True)])
-            per_pair = np.repeat(table, counts, axis=1)                 # (12, P)
-            cs = dirs_s[:, ray_idx]
-            d_b = per_pair[0:3] * cs[0] + per_pair[3:6] * cs[1]
-            t_hit = _slab(per_pair[6:9], per_pair[9:12], d_b)
-            np.minimum.at(best, ray_idx, t_hit)
-    if ground_d_m is not None:
-        h = ground_d_m - p_s_n[:, 2]
-        if n_groups == 1:
-            dz = C_ns[0, 2, :2] @ dirs_s
-        else:
-            sizes = np.diff(group_bounds)
-            dz = np.einsum("rj,jr->r", np.repeat(C_ns[:, 2, :2], sizes, axis=0), dirs_s)
-            h = np.repeat(h, sizes)
-        t_g = np.divide(h, dz, out=np.full(n_rays, np.inf), where=dz * h > 0.0)
-        np.minimum(best, t_g, out=best)
-    return best
+    return _cast(float(theta1_rad), float(dtheta_rad), dirs_s,
+                 np.asarray(group_bounds, dtype=np.int64), C_ns, p_s_n, box_p_n, box_C_nb,
+                 box_half_m, box_radius_m, math.nan if ground_d_m is None else float(ground_d_m))
