@@ -22,16 +22,47 @@ reading. The default σ follows the UTM-30LX-EW accuracy specification
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from swarm_relnav.errors import InputError
+from swarm_relnav.jit import kernel
 
 __all__ = ["BeamModel", "HIT", "SHORT", "MAX", "RAND"]
 
 HIT, SHORT, MAX, RAND = 0, 1, 2, 3
 """Component codes returned by `BeamModel.sample_components`."""
+
+
+@kernel
+def _draw(true_m: np.ndarray, cum_hit: float, cum_short: float, cum_max: float,
+          sigma_near_m: float, sigma_far_m: float, sigma_switch_m: float,
+          lambda_short_per_m: float, range_max_m: float,
+          rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """One reading per ray: a uniform picks the component, a second draw its value."""
+    out = np.empty(true_m.size)
+    comp = np.empty(true_m.size, dtype=np.int8)
+    for i in range(true_m.size):
+        r = true_m[i]
+        u = rng.random()
+        if u < cum_hit:
+            comp[i] = HIT
+            sigma = sigma_near_m if r <= sigma_switch_m else sigma_far_m
+            out[i] = r + sigma * rng.standard_normal()
+        elif u < cum_short:
+            # Inverse CDF of the exponential truncated to [0, r*] (Thrun Eq. 6.7).
+            comp[i] = SHORT
+            tail = 1.0 - math.exp(-lambda_short_per_m * r)
+            out[i] = -math.log1p(-rng.random() * tail) / lambda_short_per_m
+        elif u < cum_max:
+            comp[i] = MAX
+            out[i] = math.nan
+        else:
+            comp[i] = RAND
+            out[i] = rng.random() * range_max_m
+    return out, comp
 
 
 @dataclass(frozen=True)
@@ -98,21 +129,10 @@ class BeamModel:
         component : ndarray of int8, shape (R,)
             HIT, SHORT, MAX or RAND per ray.
         """
-        true_m = np.asarray(true_m, dtype=float)
-        n = true_m.shape[0]
-        cum = np.cumsum([self.z_hit, self.z_short, self.z_max])
-        u = rng.random((3, n))
-        comp = np.searchsorted(cum, u[0], side="right").astype(np.int8)
-        sigma = self.sigma_m(true_m)
-        out = true_m + sigma * rng.standard_normal(n)
-        # Inverse CDF of the exponential truncated to [0, r*] (Thrun Eq. 6.7).
-        with np.errstate(invalid="ignore"):
-            tail = 1.0 - np.exp(-self.lambda_short_per_m * true_m)
-            short = -np.log1p(-u[1] * tail) / self.lambda_short_per_m
-        out = np.where(comp == SHORT, short, out)
-        out = np.where(comp == MAX, np.nan, out)
-        out = np.where(comp == RAND, u[2] * range_max_m, out)
-        return out, comp
+        return _draw(np.asarray(true_m, dtype=float), self.z_hit, self.z_hit + self.z_short,
+                     self.z_hit + self.z_short + self.z_max, self.sigma_near_m,
+                     self.sigma_far_m, self.sigma_switch_m, self.lambda_short_per_m,
+                     float(range_max_m), rng)
 
     def sample(self, true_m: np.ndarray, range_max_m: float,
                rng: np.random.Generator) -> np.ndarray:
