@@ -29,19 +29,20 @@ from swarm_relnav.laser import (
     simulate_sweep,
 )
 from swarm_relnav.laser.detect import DetectorConfig, LaserDetector
+from swarm_relnav.laser.warmup import warm_up
 from swarm_relnav.rotation import dcm_to_quat, quat_to_dcm, rotvec_to_dcm
 from swarm_relnav.wire import NavState, Scan
 
 from .base import Agent
 from .config_reader import dataclass_from_table
 from .scenario import Scenario, UgvSpec, scenario_rng
-from .world import World
+from .world import SWEEP_GRID_S, World
 
 __all__ = ["UgvAgent", "SCAN_PERIOD_S"]
 
 log = logging.getLogger(__name__)
 
-SCAN_PERIOD_S = 0.025
+SCAN_PERIOD_S = SWEEP_GRID_S
 _CENTRE_COMMON_VAR_M2 = 0.03**2   # centre-model error common to a crossing's scans
 
 
@@ -68,6 +69,7 @@ class UgvAgent(Agent):
         det.setdefault("ground_d_m", sc.ground_d_m)
         self.detector = LaserDetector(self.geometry, dataclass_from_table(
             DetectorConfig, det, f"{where}.detector"), self.mount, src=spec.id)
+        warm_up(self.geometry, self.detector.config, self.mount)
         self.rng = scenario_rng(sc, seed, f"{spec.id}/laser")
         self.aggregator = CrossingAggregator(dataclass_from_table(
             CrossingConfig, dict(s.crossing), f"{where}.crossing"))
@@ -86,6 +88,7 @@ class UgvAgent(Agent):
         self._pose_cache: dict[float, ObserverPose] = {}
         self._true_pose_cache: dict[float, tuple] = {}
         self._mid_s = float(self.geometry.ray_offsets_s[-1]) / 2.0
+        self._offsets: dict[int, tuple[float, ...]] = {}
         self._still_state: tuple | None = None
         self.uav_states: dict[str, NavState] = {}
         self._assoc: dict[str, tuple[NavState, NavState]] = {}
@@ -248,8 +251,9 @@ class UgvAgent(Agent):
         # Two sub-sweeps: each ray within 6 ms of its pose instant (3 cm at 5 m/s).
         n_groups = 2 if near else 1
         static_boxes = w.clutter + w.ugv_boxes(tm, exclude=self.id) if self._static else None
-        times = self._group_times(t0, n_groups)
-        uav_boxes = w.uav_boxes_at(times, near)
+        offsets = self._group_offsets(n_groups)
+        times = t0 + np.asarray(offsets)
+        uav_boxes = w.uav_boxes_sweep(t0, offsets, near)
 
         def targets_at(t):
             k = int(np.argmin(np.abs(times - t)))
@@ -261,13 +265,17 @@ class UgvAgent(Agent):
                               self.beam, self.rng, phi_s_rad=phi, n_groups=n_groups)
         return scan, pose
 
-    def _group_times(self, t0: float, n_groups: int) -> np.ndarray:
-        """The sub-sweep instants `simulate_sweep` samples poses at (mean ray time per group)."""
-        n = self.geometry.n_rays
-        bounds = np.linspace(0, n, n_groups + 1).round().astype(int)
-        off = self.geometry.ray_offsets_s
-        pairs = zip(bounds[:-1], bounds[1:], strict=True)
-        return t0 + np.array([off[a:b].mean() for a, b in pairs])
+    def _group_offsets(self, n_groups: int) -> tuple[float, ...]:
+        """Instants `simulate_sweep` samples poses at, from ray 0 (mean ray time per group)."""
+        offsets = self._offsets.get(n_groups)
+        if offsets is None:
+            n = self.geometry.n_rays
+            bounds = np.linspace(0, n, n_groups + 1).round().astype(int)
+            off = self.geometry.ray_offsets_s
+            offsets = tuple(float(off[a:b].mean())
+                            for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+            self._offsets[n_groups] = offsets
+        return offsets
 
     def _true_pose(self, phi: float) -> tuple[np.ndarray, np.ndarray]:
         tp = self._true_pose_cache.get(phi)

@@ -23,7 +23,11 @@ from swarm_relnav.sim.trajectory import (
 
 from .scenario import Scenario, UavSpec, UgvSpec, scenario_rng
 
-__all__ = ["World", "SimulatedImu", "imu_spec_of"]
+__all__ = ["World", "SimulatedImu", "imu_spec_of", "SWEEP_GRID_S"]
+
+SWEEP_GRID_S = 0.025
+"""Scan period: every rover's sweeps start on multiples of it."""
+_SWEEP_CHUNK = 80            # sweeps per vectorised truth evaluation (2 s)
 
 
 def imu_spec_of(spec: UavSpec) -> ImuSpec:
@@ -102,6 +106,9 @@ class World:
         # Farthest a box point can be from its centre, plus 25 ms of motion at 10 m/s.
         self.uav_reach_m = {u.id: 0.5 * float(np.linalg.norm(u.size_m)) + 0.25 for u in sc.uavs}
         self._grid_k = -1
+        self._sweep_chunk = -1
+        self._sweep_truth: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._sweep_boxes: dict[tuple, Cuboid] = {}
         self._still_boxes: dict[str, Cuboid] = {}
         self._grid: dict[str, np.ndarray] = {}
         self.clutter = [Cuboid(np.array(b.centre_n_m), rot_z(b.yaw_rad), np.array(b.size_m))
@@ -119,22 +126,44 @@ class World:
         return SimulatedImu(self.uav_traj[uav_id], self.origin, imu_spec_of(spec),
                             scenario_rng(self.scenario, self.seed, f"{uav_id}/imu"))
 
-    def uav_boxes(self, t: float, only=None) -> list[Cuboid]:
-        """The cuboids of every UAV (or of the ids in ``only``) at time ``t``."""
-        out = []
-        for uid, traj in self.uav_traj.items():
-            if only is None or uid in only:
-                out.append(Cuboid(traj.p_n(t), traj.C_nb(t), self.uav_size[uid]))
-        return out
+    def uav_boxes_sweep(self, t0: float, offsets_s: tuple[float, ...],
+                        only) -> list[list[Cuboid]]:
+        """Cuboids of the UAVs in ``only`` at each sub-sweep instant ``t0 + offsets_s[g]``.
 
-    def uav_boxes_at(self, times: np.ndarray, only) -> list[list[Cuboid]]:
-        """Cuboids of the UAVs in ``only`` at each of the times (vectorised truth)."""
-        out: list[list[Cuboid]] = [[] for _ in times]
+        Sweeps start on the 25 ms scan grid: the truth of a 2 s chunk of sweeps
+        is evaluated per UAV in one vectorised call and each cuboid built once,
+        shared by every rover with the same sweep layout. A ``t0`` off the grid
+        is evaluated directly.
+        """
+        k = round(t0 / SWEEP_GRID_S)
+        if abs(k * SWEEP_GRID_S - t0) > 1e-9:
+            times = t0 + np.asarray(offsets_s)
+            out: list[list[Cuboid]] = [[] for _ in offsets_s]
+            for uid in only:
+                p, C = self.uav_traj[uid].p_n(times), self.uav_traj[uid].C_nb(times)
+                for g in range(len(offsets_s)):
+                    out[g].append(Cuboid(p[g], C[g], self.uav_size[uid]))
+            return out
+        chunk = k // _SWEEP_CHUNK
+        if chunk != self._sweep_chunk:
+            self._sweep_chunk, self._sweep_truth, self._sweep_boxes = chunk, {}, {}
+        out = [[] for _ in offsets_s]
+        i = k - chunk * _SWEEP_CHUNK
         for uid in only:
-            traj = self.uav_traj[uid]
-            p, C = traj.p_n(times), traj.C_nb(times)
-            for k in range(len(times)):
-                out[k].append(Cuboid(p[k], C[k], self.uav_size[uid]))
+            truth = self._sweep_truth.get((uid, offsets_s))
+            if truth is None:
+                t = ((chunk * _SWEEP_CHUNK + np.arange(_SWEEP_CHUNK))[:, None] * SWEEP_GRID_S
+                     + np.asarray(offsets_s)[None, :]).ravel()
+                truth = self.uav_traj[uid].p_n(t), self.uav_traj[uid].C_nb(t)
+                self._sweep_truth[uid, offsets_s] = truth
+            for g in range(len(offsets_s)):
+                key = (uid, offsets_s, i, g)
+                box = self._sweep_boxes.get(key)
+                if box is None:
+                    j = i * len(offsets_s) + g
+                    box = self._sweep_boxes[key] = Cuboid(truth[0][j], truth[1][j],
+                                                          self.uav_size[uid])
+                out[g].append(box)
         return out
 
     def uav_p_n_fast(self, t: float) -> dict[str, np.ndarray]:

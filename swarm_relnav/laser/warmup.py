@@ -1,0 +1,61 @@
+"""Load the laser chain's compiled kernels before a rover starts scanning.
+
+Numba compiles each kernel on its first call (on a new machine) or loads it
+from its cache (later runs): a few hundred milliseconds for the whole chain,
+most of it on the very first call. Paid during the first scans, that would
+stall a live rover by several scan periods and count against the
+simulator's real-time factor. `warm_up` pays it up front: a synthetic
+scene (ground, one box beside the plane as a known rover, one UAV in the
+plane) goes through scan simulation and a throw-away detector, with the
+same array types as the real calls, until the detector confirms a fix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm_relnav.errors import RelnavError
+from swarm_relnav.fix import ObserverPose
+from swarm_relnav.rotation import dcm_to_quat, euler_to_dcm
+from swarm_relnav.wire import NavState
+
+from .beam import BeamModel
+from .detect import DetectorConfig, LaserDetector
+from .geometry import ScanGeometry
+from .mount import TurretMount
+from .simulate import simulate_scan, simulate_sweep
+from .targets import Cuboid
+
+__all__ = ["warm_up"]
+
+
+def warm_up(geometry: ScanGeometry, config: DetectorConfig | None = None,
+            mount: TurretMount | None = None) -> None:
+    """Run every kernel of simulation and detection once for ``geometry`` and ``config``.
+
+    Raises `RelnavError` if the synthetic UAV is not detected (the chain is broken).
+    """
+    config = config or DetectorConfig()
+    mount = mount or TurretMount()
+    det = LaserDetector(geometry, config, mount, src="warmup")
+    pose = ObserverPose(np.zeros(3), np.eye(3), 0.0, cov_pos_n=np.full(3, 1e-4),
+                        cov_att_n=np.full(3, 1e-6), sigma_phi_rad=1e-3)
+    C_ns, p_s_n = pose.scanner_pose(mount)
+    ground_d_m = float(p_s_n[2]) + 1.0 if config.ground_d_m is None else config.ground_d_m
+    # A UAV in the plane, 6 m out along the middle ray.
+    uav = Cuboid(p_s_n + C_ns @ (6.0 * geometry.dirs_s[geometry.n_rays // 2]),
+                 euler_to_dcm(0.05, -0.05, 0.3))
+    rover = Cuboid(p_s_n + C_ns @ np.array([0.0, 0.0, 3.0]), np.eye(3), (1.0, 0.8, 0.6))
+    beam = BeamModel()
+    rng = np.random.default_rng(0)
+    for _ in range(config.learn_scans if config.background else 0):
+        det.process(simulate_scan(geometry, C_ns, p_s_n, [rover], ground_d_m, beam, rng), pose)
+    state = NavState("warmup-uav", 0, 0.0, "uav", uav.p_n, np.zeros(3), dcm_to_quat(uav.C_nb),
+                     np.full(3, 0.3), "laser")
+    fixes = []
+    for k in range(config.confirm_n + 1):
+        scan = simulate_sweep(geometry, 0.025 * k, lambda t: (C_ns, p_s_n),
+                              lambda t: [uav, rover], ground_d_m, beam, rng, n_groups=2)
+        fixes = det.process(scan, pose, [state], [rover])
+    if not fixes:
+        raise RelnavError("laser warm-up: the synthetic UAV was not detected")
