@@ -34,6 +34,39 @@ _PUT = zenoh.SampleKind.PUT
 _TYPE_TOPIC = {RelativeFix: "fix", NavState: "state", Scan: "scan", Health: "health"}
 
 
+class _DecodeMemo:
+    """Recently decoded payloads, shared by every subscription of the process.
+
+    Messages are immutable (frozen, read-only arrays), so one decoded object
+    can serve every subscriber. A process hosting several sessions (the
+    swarm simulator: one per agent) receives each payload once per
+    subscribing session and would otherwise decode and validate it that many
+    times. Only successful decodes are kept; the memo is bounded (LRU).
+    """
+
+    def __init__(self, size: int = 512) -> None:
+        self._size = size
+        self._items: OrderedDict[tuple[bytes, type | None], Message] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def decode(self, data: bytes, expected: type | None) -> Message:
+        key = (data, expected)
+        with self._lock:
+            msg = self._items.get(key)
+            if msg is not None:
+                self._items.move_to_end(key)
+                return msg
+        msg = decode(data, expected)
+        with self._lock:
+            self._items[key] = msg
+            if len(self._items) > self._size:
+                self._items.popitem(last=False)
+        return msg
+
+
+_MEMO = _DecodeMemo()
+
+
 def _topic_suffix(msg: Message) -> str:
     # The message's own fields were validated by its constructor, so no re-validation here.
     if type(msg) is RelativeFix:
@@ -163,7 +196,7 @@ class Subscription:
             return
         key = str(sample.key_expr)
         try:
-            msg = decode(sample.payload.to_bytes(), self._expected)
+            msg = _MEMO.decode(sample.payload.to_bytes(), self._expected)
             if self._check_keys:
                 check_key(key, msg)
         except DecodeError as exc:
