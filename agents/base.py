@@ -1,4 +1,4 @@
-"""What every agent has: a bus, inboxes, a liveliness token, Health and a step().
+"""What every agent has: a bus, inboxes, liveliness tokens, Health and a step().
 
 An agent is stepped with ``step(t_end_s)``: it consumes what arrived, runs its
 role up to swarm time ``t_end_s`` and publishes. The same object runs inside
@@ -88,7 +88,13 @@ class Agent:
         self._health_last: dict[str, str] | None = None
         self._bad_senders: set[str] = set()
         self.decode_errors = 0
-        bus.declare_alive(self.role, agent_id)
+        self.tokens: list[tuple[str, str]] = []   # (role, id) of every liveliness token held
+        self.declare_alive(self.role, agent_id)
+
+    def declare_alive(self, role: str, token_id: str) -> None:
+        """Hold the liveliness token ``relnav/SWARM/alive/ROLE/ID`` until the bus closes."""
+        self.bus.declare_alive(role, token_id)
+        self.tokens.append((role, token_id))
 
     def inbox(self, *keyexprs: str, expected: type | None = None, maxlen: int = 4096) -> Inbox:
         box = Inbox(self.bus.subscribe(*keyexprs, expected=expected, maxlen=maxlen))

@@ -5,7 +5,9 @@ The host beacon runs `swarm_relnav.radio.RadioSystem`: the ranging rounds of
 the movers to the current leg's anchors (simulated from the truth) and
 their multilateration, with each anchor's position taken from that anchor's
 own NavState, and publishes the radio fixes on
-``relnav/SWARM/fix/radio/ANCHOR_SET/TARGET``.
+``relnav/SWARM/fix/radio/ANCHOR_SET/TARGET``. It holds a liveliness token
+``relnav/SWARM/alive/radio/ANCHOR_SET`` for every anchor set of the schedule
+(all known before the first step), for as long as it runs.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 
 from swarm_relnav.bus import RelnavBus
 from swarm_relnav.radio import (
+    RADIO_KIND,
     LeapfrogSchedule,
     MultilatConfig,
     RadioFaults,
@@ -53,6 +56,11 @@ class BeaconAgent(Agent):
             self.radio = RadioSystem(
                 LeapfrogSchedule.from_mapping(sc.radio.schedule, f"{where}.schedule"), ranging,
                 dataclass_from_table(MultilatConfig, sc.radio.multilat, f"{where}.multilat"))
+            # A token per anchor set its fixes are sent under: the UAVs' radio source
+            # requires one (`SourceConfig.require_alive`), so an id nobody announced is
+            # dropped, and the host's departure takes the radio away at once.
+            for sender in self.radio.sender_ids():
+                self.declare_alive(RADIO_KIND, sender)
             self.states = self.inbox(f"relnav/{bus.swarm}/state/*", expected=NavState)
             self.estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.fixes_published = 0

@@ -145,12 +145,13 @@ class SwarmRunner:
             time.sleep(0.05)
         for s in subs:
             s.undeclare()
-        # Every UAV's liveliness watcher has seen every agent join before the first step.
-        ids = {a.id for a in self.agents}
+        # Every UAV's liveliness watcher has seen every token (each agent's, the radio
+        # host's anchor sets) before the first step.
+        tokens = {tok for a in self.agents for tok in a.tokens}
         for u in self.phase_b:
-            while not ids <= {aid for _, aid in u.alive.alive()}:
+            while not tokens <= u.alive.alive():
                 if time.monotonic() > deadline:
-                    raise SimError(f"{u.id}: liveliness of every agent not seen in time")
+                    raise SimError(f"{u.id}: liveliness tokens of every agent not seen in time")
                 time.sleep(0.01)
         time.sleep(0.05)
         for bus in self.buses:

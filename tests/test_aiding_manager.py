@@ -2,8 +2,9 @@
 
 A UAV circles (paper geometry: 8 m radius, 5 m/s, climbing); synthetic fixes
 are the truth plus noise: radio 10 Hz, laser in bursts of 5 scans (40 Hz) every
-5 s as in two plane crossings per circuit, a camera at 10 Hz. The manager's
-``update`` runs at 10 Hz like the agent's loop.
+5 s as in two plane crossings per circuit, a camera at 10 Hz. The radio's anchor
+set holds a liveliness token from the start, as the radio host declares one. The
+manager's ``update`` runs at 10 Hz like the agent's loop.
 """
 
 import math
@@ -70,6 +71,8 @@ class Flight:
         self.ekf.initialize(0.0, TRAJ.p_n(0.0), TRAJ.v_n(0.0), dcm_to_quat(TRAJ.C_nb(0.0)),
                             pos_std_m=0.1, vel_std_m_s=0.05, att_std_rad=0.005)
         self.mgr = AidingManager(self.ekf, config, own_id=own_id)
+        # The radio host holds a token per anchor set it sends under (agents/beacon.py).
+        self.mgr.on_alive(alive(RADIO, 0.0, role="radio"))
         self.k = 0
         self.seq = {}
         self.err = []  # (t, |p - p_true|)
@@ -316,9 +319,18 @@ def test_continuous_rejection_of_a_sane_alive_sender_resets_but_a_seq_jump_never
 def test_unknown_sender_never_resets():
     # Radio only, its real sender silent after 6 s; an unannounced "anchor set" sends
     # consistently wrong fixes at the radio rate with a clean sequence.
-    fl = Flight(duration_s=12.0, config=AidingConfig(kinds=("radio",)))
     rogue = Radio(src="as4-ffffffffffff", on=lambda t: t >= 6.0,
                   bias_n=lambda t: np.array([0.0, 8.0, 0.0]))
+    # Radio requires a token: the rogue is dropped before the filter.
+    fl = Flight(duration_s=12.0, config=AidingConfig(kinds=("radio",)))
+    fl.run(12.0, [Radio(on=lambda t: t < 6.0), rogue])
+    rogue_out = [o for _, _, s, o in fl.outcomes if s == rogue.src]
+    assert rogue_out and all(o.reason == "not_announced" for o in rogue_out)
+    assert rogue.src not in fl.mgr.sources["radio"].senders and fl.mgr.resets == 0
+    # A radio that takes any id gates the rogue, and never resets onto it.
+    cfg = AidingConfig.from_mapping({"kinds": ["radio"], "radio": {"require_alive": False}},
+                                    "test [aiding]")
+    fl = Flight(duration_s=12.0, config=cfg)
     fl.run(12.0, [Radio(on=lambda t: t < 6.0), rogue])
     m = fl.mgr
     assert m.resets == 0 and fl.ekf.reset_count == 0
@@ -342,6 +354,7 @@ def test_duplicates_and_unknown_targets_are_dropped_before_the_filter():
     assert (dup.action, dup.reason) == ("dropped", "duplicate")
     unk = m.on_fix(fl.fix(RADIO, "radio", fl.ekf.t, target="unknown"))
     assert (unk.action, unk.reason) == ("dropped", "unknown_target")
+    m.on_alive(alive("as3-aaaaaaaaaaaa", fl.ekf.t, role="radio"))
     other = m.on_fix(fl.fix("as3-aaaaaaaaaaaa", "radio", fl.ekf.t, target="uav2"))
     assert other.reason == "other_target"
     assert m.on_fix(fl.fix("x", "sonar", fl.ekf.t)).reason == "unknown_kind"
@@ -362,9 +375,12 @@ def test_after_a_long_coast_the_laser_is_taken_back_at_once():
 
 
 def test_rotating_sender_ids_keep_the_sender_table_bounded_and_token_holders_stay():
-    cfg = AidingConfig(kinds=("radio",), max_senders=4)
+    # A radio that takes any id (the default drops unannounced ids before the table);
+    # RADIO holds its token (Flight).
+    cfg = AidingConfig.from_mapping({"kinds": ["radio"], "max_senders": 4,
+                                     "radio": {"require_alive": False}}, "test [aiding]")
     fl = Flight(duration_s=3.0, config=cfg)
-    fl.run(1.0, [Radio()], [(0.0, lambda m: m.on_alive(alive(RADIO, 0.0, role="radio")))])
+    fl.run(1.0, [Radio()])
     m = fl.mgr
     for j in range(200):
         m.on_fix(fl.fix(f"as4-{j:012x}", "radio", fl.ekf.t, np.array([0.0, 9.0, 0.0])))

@@ -33,6 +33,15 @@ def test_three_groups_rotate():
     assert s.leg_at(1.5).anchors == ("a", "c")
 
 
+def test_anchor_sets_are_every_legs_anchors_known_in_advance():
+    s = LeapfrogSchedule([["a"], ["b"], ["c"]], 1.0, fixed_anchors=["z"])
+    assert s.anchor_sets() == (("b", "c", "z"), ("a", "c", "z"), ("a", "b", "z"))
+    s.goal_reached("a", 0.5)                               # an early leg change
+    legs = {s.leg_at(t).anchors for t in (0.2, 0.7, 1.6, 2.6, 3.6)}
+    assert legs == set(s.anchor_sets())
+    assert LeapfrogSchedule([A], 1.0).anchor_sets() == ((),)   # one group: nobody anchors
+
+
 def test_goal_reports_end_leg_when_all_movers_arrive():
     s = LeapfrogSchedule([A, B], 10.0)
     assert s.goal_reached("uav1", 3.0) is False

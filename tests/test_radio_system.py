@@ -77,6 +77,14 @@ def test_fix_fields_follow_the_wire_contract():
     assert wire.decode(wire.encode(f)) == f
 
 
+def test_sender_ids_are_known_before_the_run_and_cover_every_fix():
+    rs = _system(beacons=BEACONS)
+    ids = rs.sender_ids()
+    assert ids == (anchor_set_id(B + BEACONS), anchor_set_id(A + BEACONS))
+    srcs = {f.src for j in range(300) for f in rs.step(0.1 * j, TRUTH, _estimates())}
+    assert srcs == set(ids)                                # 30 s: three legs, both sets
+
+
 def test_anchors_inherit_estimates_of_the_moment_they_stop():
     rs = _system(sigma_m=1e-4)
     est0 = _estimates(offset_n=np.array([1.0, 0.0, 0.0]))   # B believe they are 1 m north

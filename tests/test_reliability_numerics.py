@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from scipy.stats import chi2
 
 from swarm_relnav.aiding import AidingConfig, AidingManager
+from swarm_relnav.bus.liveliness import AliveEvent
 from swarm_relnav.earth import Origin
 from swarm_relnav.ekf import InsEkf
 from swarm_relnav.errors import InputError
@@ -119,6 +120,8 @@ def test_a_nan_imu_sample_is_refused_and_changes_nothing(which, value):
 def _manager():
     ekf, _, _ = _flown()
     mgr = AidingManager(ekf, AidingConfig(kinds=("radio",)), own_id=UAV)
+    # The anchor set's token, as the radio host declares it.
+    mgr.on_alive(AliveEvent("join", "radio", SRC, f"relnav/default/alive/radio/{SRC}", ekf.t))
     return ekf, mgr
 
 

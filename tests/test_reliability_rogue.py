@@ -4,7 +4,8 @@ tests/test_aiding_manager.py already covers a 10,000 fixes/s flood on a spoofed
 alive laser id, a forward sequence jump, an unannounced radio sender, and rotating
 sender ids (bounded table). Here: a laser sender above its physical scan rate, a
 sequence restart and a backward jump, a spoofer interleaved with the genuine
-sender under its id, and the memory held after 100,000 rogue fixes.
+sender under its id, the memory held after 100,000 rogue fixes, and radio fixes
+from a new unannounced id each (they would capture a radio that takes any id).
 
 A UAV circles (8 m radius, 5 m/s, climbing) with the ADIS16488 at 200 Hz; its
 only aiding is one alive laser UGV ("ugv1") whose fixes come as the bus delivers
@@ -157,11 +158,11 @@ def test_a_spoofer_interleaved_with_the_genuine_sender_never_resets_nor_pulls():
 @pytest.mark.slow
 def test_memory_stays_bounded_over_100000_rogue_fixes():
     # 10,000 fixes/s for 10 s, 10 m wrong: under the alive UGV's id with a random sequence
-    # number each IMU step (the same message repeated within a step), and one in 25 as
-    # radio (standby, any id accepted) from a new id each time. In-process sequence
-    # tracking (the bus's own SeqTracker is measured in
-    # test_bus_seq_tracker_grows_with_every_sender_id). The first 10,000 fixes are the
-    # warm-up (tables full).
+    # number each IMU step (the same message repeated within a step), and one in 25 as a
+    # camera (a plug-in kind: standby, any id accepted, so the sender table fills) from a
+    # new id each time. In-process sequence tracking (the bus's own SeqTracker is measured
+    # in test_bus_seq_tracker_memory_is_bounded_under_rotating_sender_ids). The first
+    # 10,000 fixes are the warm-up (tables full).
     n_per_step = 50
     sent, mem = [0], {}
 
@@ -172,14 +173,14 @@ def test_memory_stays_bounded_over_100000_rogue_fixes():
         flood = fl.fix(tk, int(fl.rng.integers(0, 2**32)), UGV, OFFSET_N)
         for j in range(n_per_step):
             n = sent[0]
-            fix = flood if j % 25 else fl.fix(tk, 0, f"as4-{n:012x}", OFFSET_N, "radio")
+            fix = flood if j % 25 else fl.fix(tk, 0, f"cam-{n:012x}", OFFSET_N, "camera")
             fl.mgr.on_fix(fix)
             sent[0] = n + 1
             if sent[0] in (10_000, 100_000):
                 gc.collect()
                 mem[sent[0]] = tracemalloc.get_traced_memory()[0]
 
-    fl = Flight(13.0, config=AidingConfig(kinds=("laser", "radio")), bus=False)
+    fl = Flight(13.0, config=AidingConfig(kinds=("laser", "camera")), bus=False)
     tracemalloc.start()
     try:
         fl.run(step)
@@ -194,7 +195,7 @@ def test_memory_stays_bounded_over_100000_rogue_fixes():
     _no_reset(fl)
     assert grown < 50e3
     assert senders <= 2 * fl.mgr.config.max_senders
-    assert fl.mgr.sources["radio"].rejected > 1000   # the rotating ids reached the check
+    assert fl.mgr.sources["camera"].rejected > 1000   # the rotating ids reached the check
 
 
 def test_bus_seq_tracker_memory_is_bounded_under_rotating_sender_ids():
@@ -216,23 +217,48 @@ def test_bus_seq_tracker_memory_is_bounded_under_rotating_sender_ids():
     assert len(tracker._last) <= tracker.max_streams
 
 
-@pytest.mark.xfail(strict=True, reason="open: unannounced radio senders with a new id per "
-                   "fix keep the radio kind healthy (no sender reaches max_rejects); once the "
-                   "genuine radio is silent the covariance grows until their wrong fixes pass "
-                   "the gate and capture the estimate (no reset involved)")
-def test_rotating_unannounced_radio_ids_cannot_capture_the_estimate():
-    genuine, rogue = [0], [0]
+GENUINE_RADIO = "as4-0123456789ab"
+
+
+def _rotating_radio_ids(config, with_rogue=True):
+    """Radio only; the real anchor set (holding its token) at 10 Hz until 6 s, then silent;
+    from 6 s a rogue at 100 Hz, 10 m wrong, each fix from a new id (never a token)."""
+    genuine, rogue = [0], []
 
     def step(fl, k, tk):
-        if k % 20 == 19 and tk < 6.0:   # the real anchor set, 10 Hz, silent after 6 s
-            fl.mgr.on_fix(fl.fix(tk, genuine[0], "as4-0123456789ab", None, "radio"))
+        if k % 20 == 19 and tk < 6.0:
+            fl.mgr.on_fix(fl.fix(tk, genuine[0], GENUINE_RADIO, None, "radio"))
             genuine[0] += 1
-        if tk >= 6.0 and k % 2 == 1:    # 100 Hz, 10 m wrong, each from a new id
-            rogue[0] += 1
-            fl.mgr.on_fix(fl.fix(tk, 0, f"as4-{rogue[0]:012x}", OFFSET_N, "radio"))
+        if with_rogue and tk >= 6.0 and k % 2 == 1:
+            fix = fl.fix(tk, 0, f"as4-{len(rogue) + 1:012x}", OFFSET_N, "radio")
+            rogue.append(fl.mgr.on_fix(fix))
 
-    fl = Flight(30.0, config=AidingConfig(kinds=("radio",)), bus=False).run(step)
+    fl = Flight(30.0, config=config, bus=False)
+    fl.mgr.on_alive(AliveEvent("join", "radio", GENUINE_RADIO,
+                               f"relnav/default/alive/radio/{GENUINE_RADIO}", 0.0))
+    return fl.run(step), rogue
+
+
+def test_rotating_unannounced_radio_ids_cannot_capture_the_estimate():
+    # Positive control: a radio that takes any id keeps the kind healthy on the rogue's
+    # rejected fixes (no id reaches max_rejects) until the coasting covariance lets them
+    # through, and the estimate is captured, without any reset.
+    open_cfg = AidingConfig.from_mapping({"kinds": ["radio"], "radio": {"require_alive": False}},
+                                         "test [aiding]")
+    captured, _ = _rotating_radio_ids(open_cfg)
+    _no_reset(captured)
+    assert captured.err[-1] > 0.5 * np.linalg.norm(OFFSET_N)
+    # The default radio needs a token per anchor set: every rogue fix is dropped before
+    # the sender table and the filter, and the run is the rogue-free run bit for bit.
+    radio_only = AidingConfig(kinds=("radio",))
+    fl, rogue = _rotating_radio_ids(radio_only)
+    clean, _ = _rotating_radio_ids(radio_only, with_rogue=False)
     _no_reset(fl)
-    print(f"rotating radio ids: {fl.mgr.fused['radio']} fused, mode {fl.mgr.mode}, error at "
-          f"30 s {fl.err[-1]:.2f} m with pos std {np.max(fl.ekf.pos_std_m):.3f} m")
-    assert fl.err[-1] < 0.5 * np.linalg.norm(OFFSET_N)
+    assert rogue and all((o.action, o.reason) == ("dropped", "not_announced") for o in rogue)
+    assert list(fl.mgr.sources["radio"].senders) == [GENUINE_RADIO]
+    assert np.array_equal(fl.ekf.p_n, clean.ekf.p_n) and np.array_equal(fl.ekf.P, clean.ekf.P)
+    assert fl.mgr.fused == clean.mgr.fused and fl.mgr.mode == "none"
+    print(f"rotating radio ids: taking any id, {captured.mgr.fused['radio']} fused and error "
+          f"{captured.err[-1]:.2f} m at 30 s (pos std {np.max(captured.ekf.pos_std_m):.3f} m); "
+          f"with tokens required, {len(rogue)} of {len(rogue)} dropped as not_announced, "
+          f"estimate identical to the rogue-free run (coasting, error {fl.err[-1]:.2f} m)")

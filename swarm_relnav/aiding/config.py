@@ -117,13 +117,15 @@ class SourceConfig:
 
 
 #: Radio: 10 Hz ranging rounds (`RangingConfig.rate_hz`); 0.5 s = 5 missed rounds, which
-#: keeps the switch inside the 1 s target; 20 Hz leaves 2x for a faster radio.
+#: keeps the switch inside the 1 s target; 20 Hz leaves 2x for a faster radio. Its host
+#: holds a liveliness token per anchor-set id it sends under (agents/beacon.py): an id
+#: nobody announced (a rogue's new id per fix) is dropped before the sender table.
 #: Laser: at most one fix per 25 ms scan (40 Hz); in the paper geometry a UGV sees the UAV
 #: twice per ~10 s circuit, so a fix 10 s old is one missed crossing.
 DEFAULT_SOURCES: Mapping[str, SourceConfig] = {
     "radio": SourceConfig(stale_after_s=0.5, max_rate_hz=20.0, rate_burst=4,
                           reject_window_s=1.0, max_rejects=5, recover_accepts=10,
-                          recover_hold_s=2.0, trusted=True, require_alive=False),
+                          recover_hold_s=2.0, trusted=True, require_alive=True),
     "laser": SourceConfig(stale_after_s=10.0, max_rate_hz=40.0, rate_burst=4,
                           reject_window_s=10.0, max_rejects=3, recover_accepts=3,
                           recover_hold_s=1.0, trusted=True, require_alive=True),

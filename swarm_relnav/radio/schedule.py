@@ -133,6 +133,14 @@ class LeapfrogSchedule:
             m for j, grp in enumerate(self._groups) if j != k % g for m in grp)))
         return anchors, movers
 
+    def anchor_sets(self) -> tuple[tuple[str, ...], ...]:
+        """Every anchor set a leg can have, one per group (leg ``k`` has set ``k mod G``).
+
+        Goal reports change when legs begin, never which groups move, so these are all
+        the sets of a run, known before it starts. Each is sorted, as in `Leg.anchors`.
+        """
+        return tuple(dict.fromkeys(self._roles(k)[0] for k in range(len(self._groups))))
+
     def leg_at(self, t: float) -> Leg:
         """The leg in force at swarm time ``t`` (s); ``t`` before ``t0_s`` is an InputError."""
         if not t >= self._epoch_t[0]:

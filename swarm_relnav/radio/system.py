@@ -120,6 +120,16 @@ class RadioSystem:
         ("" before the first step)."""
         return self._anchor_set
 
+    def sender_ids(self) -> tuple[str, ...]:
+        """Every ``src`` its fixes can carry: the `anchor_set_id` of each anchor set of the
+        schedule (`LeapfrogSchedule.anchor_sets`; an empty one gives no fixes), known
+        before the first step.
+
+        The host declares a liveliness token for each (role ``radio``), which is how a
+        UAV tells these anchor sets from a sender id nobody announced.
+        """
+        return tuple(anchor_set_id(a) for a in self.schedule.anchor_sets() if a)
+
     def anchor_positions(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """The frozen (p_n (3,), cov_n (3, 3)) of each anchor of the current leg."""
         return dict(self._frozen)
