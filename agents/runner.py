@@ -25,7 +25,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import zenoh
 
 from swarm_relnav.bus import RelnavBus, zenoh_config
@@ -38,6 +37,7 @@ from .base import Agent, Inbox
 from .beacon import BeaconAgent
 from .scenario import Scenario
 from .scoring import sample_uav, score_fixes
+from .tracing import AgentTracer
 from .uav import UavAgent
 from .ugv import UgvAgent
 from .world import World
@@ -87,10 +87,12 @@ class SwarmRunner:
         self.uav_metrics: dict[str, UavMetrics] = {}
         self.ugv_metrics: dict[str, UgvMetrics] = {}
         self.trace: TraceWriter | None = None
+        self.tracer: AgentTracer | None = None
         self.setup_s = 0.0
         if trace and self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             self.trace = TraceWriter(self.out_dir)
+            self.tracer = AgentTracer(self.world, self.trace)
 
     # ------------------------------------------------------------ set-up
     def _open_buses(self, n: int) -> None:
@@ -162,9 +164,8 @@ class SwarmRunner:
     def _on_publish(self, key: str, msg) -> None:
         self._published.append((key, msg.seq))
         self._pub_time[(key, msg.seq)] = time.perf_counter()
-        if self.trace is not None and type(msg) is RelativeFix:
-            truth = self._truth_of(msg.target, msg.t)
-            self.trace.fix(msg, truth)
+        if self.tracer is not None:
+            self.tracer.published(msg)
 
     def _matches(self, box: Inbox, key: str) -> bool:
         k = (id(box), key)
@@ -201,41 +202,19 @@ class SwarmRunner:
         self._pub_time.clear()
 
     # -------------------------------------------------------- observers
-    def _truth_of(self, target: str, t: float) -> np.ndarray | None:
-        traj = self.world.uav_traj.get(target)
-        return None if traj is None else traj.p_n(t)
-
     def _on_scan(self, agent: UgvAgent, scan, pose, fixes: list[RelativeFix],
                  per_scan: list[RelativeFix]) -> None:
         """Metrics of the published fixes; hit points of this scan's detections (trace)."""
         m = self.ugv_metrics[agent.id]
         m.add_scan()
-        if self.trace is not None:
-            for fx in per_scan:
-                truths = self.world.uav_p_n(fx.t)
-                nearest = min(truths, key=lambda u: float(np.linalg.norm(fx.p_n - truths[u])))
-                self._trace_points(agent, scan, pose, fx, truths[nearest])
+        if self.tracer is not None:
+            self.tracer.detections(agent, scan, pose, per_scan)
         score_fixes(self.world, m, fixes)
-
-    def _trace_points(self, agent: UgvAgent, scan, pose, fx: RelativeFix, p_true) -> None:
-        """Hit points within a UAV's reach of the fix, in the scan plane (paper Fig. 7/11)."""
-        C_ns, p_s_n = pose.scanner_pose(agent.mount)
-        pts = agent.geometry.points_s(scan.ranges_m)
-        centre_s = C_ns.T @ (fx.p_n - p_s_n)
-        ok = np.isfinite(pts[:, 0])
-        near = ok.copy()
-        near[ok] = np.linalg.norm(pts[ok, :2] - centre_s[:2], axis=1) < 0.6
-        target_s = (C_ns.T @ (p_true - p_s_n))[:2]
-        self.trace.detection_points(agent.id, fx.t, pts[near, :2], target_s)
 
     def _on_state(self, agent: UavAgent, t: float) -> None:
         p_true, nees = sample_uav(self.world, self.uav_metrics[agent.id], agent, t)
-        ekf = agent.ekf
-        if self.trace is not None:
-            p_ins = agent.p_ins_n
-            self.trace.uav_sample(agent.id, t, p_true, ekf.p_n, ekf.v_n, ekf.pos_std_m,
-                                  p_ins if p_ins is not None else ekf.p_n, agent.aiding.mode,
-                                  nees)
+        if self.tracer is not None:
+            self.tracer.uav_sample(agent, t, p_true, nees)
 
     # ------------------------------------------------------------- run
     def run(self) -> RunResult:
@@ -258,14 +237,8 @@ class SwarmRunner:
                 self._barrier()
                 for u in self.phase_b:
                     u.step(t)
-                    if self.trace is not None:
-                        for fx, out in u.fix_outcomes:
-                            nis = out.result.nis if out.result is not None else float("nan")
-                            reason = f"standby_{out.reason}" if out.action == "checked" \
-                                else out.reason
-                            self.trace.fusion(u.id, fx.t, fx.kind, fx.src,
-                                              out.action == "fused", nis, reason,
-                                              u.aiding.mode)
+                    if self.tracer is not None:
+                        self.tracer.fusions(u)
                 self._barrier()
                 if self.progress is not None:
                     self.progress.update(t)

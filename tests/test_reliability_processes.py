@@ -1,5 +1,6 @@
 """Issue 9 with real processes on loopback: a rover dies and comes back, the router
-restarts under client-mode agents, and SIGINT leaves the partial metrics of a run.
+restarts under client-mode agents, and SIGINT/SIGTERM leave the partial metrics and trace
+of a run.
 
 Each test starts its router and agents itself (`python -m agents ...`) and kills
 whatever is still running in ``finally``.
@@ -12,8 +13,11 @@ import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from agents.scenario import load_scenario
+from swarm_relnav.sim.trace import read_trace
 from tests.conftest import free_tcp_port
 from tests.test_agent_processes import START_RE, Proc, short_paper, stop_all
 
@@ -122,16 +126,17 @@ def test_agents_reconnect_by_themselves_after_a_router_restart(tmp_path):
     assert u["pos_err_final_m"] < 1.0
 
 
-def test_sigint_mid_run_writes_the_partial_metrics(tmp_path):
-    """Given a UGV and a UAV as peers, when the UAV gets SIGINT mid-run, then it exits 0
-    and its metrics file covers the run up to the stop."""
+def test_sigint_or_sigterm_mid_run_writes_the_partial_metrics_and_trace(tmp_path):
+    """Given a UGV and a UAV as peers, each with ``--out``, when the UAV gets SIGINT and then
+    the UGV SIGTERM mid-run, then both exit 0, and each one's metrics file and trace
+    (the sim's format, loadable by `read_trace`) cover its run up to the stop."""
     sc = short_paper(tmp_path, 60.0, seed=3)
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     out = tmp_path / "out"
     procs: list[Proc] = []
     try:
         ugv = Proc("agent", "ugv", "--id", "ugv1", "--scenario", str(sc), "--speed",
-                   str(SPEED), "--listen", ep, "--start-in", "2")
+                   str(SPEED), "--listen", ep, "--start-in", "2", "--out", str(out))
         uav = Proc("agent", "uav", "--id", "uav1", "--scenario", str(sc), "--speed",
                    str(SPEED), "--connect", ep, "--out", str(out))
         procs += [ugv, uav]
@@ -141,8 +146,32 @@ def test_sigint_mid_run_writes_the_partial_metrics(tmp_path):
         uav.p.send_signal(signal.SIGINT)
         uav.expect(r"stopped at t=", timeout_s=10.0)
         assert uav.wait(10.0) == 0
+        ugv.p.send_signal(signal.SIGTERM)
+        ugv.expect(r"stopped at t=", timeout_s=10.0)
+        assert ugv.wait(10.0) == 0
     finally:
         stop_all(procs)
     doc = json.loads((out / "metrics-uav1.json").read_text())
-    assert 15.0 < doc["sim_duration_s"] < 40.0
-    assert doc["uavs"]["uav1"]["samples"] > 0
+    t_stop = doc["sim_duration_s"]
+    assert 15.0 < t_stop < 40.0
+    u = doc["uavs"]["uav1"]
+    assert u["samples"] > 0
+    # The UAV's trace: its 10 Hz state outputs from the start to the stop (those in flight
+    # are the metrics' samples) and one fusion row per fix it handled.
+    tr = read_trace(out / "trace-uav1")
+    rows = tr.uavs["uav1"]
+    takeoff_s = load_scenario(str(sc)).uavs[0].takeoff_s
+    assert rows["t_s"][0] < 0.2 and t_stop - 0.2 < rows["t_s"][-1] <= t_stop
+    assert np.count_nonzero(rows["t_s"] >= takeoff_s) == u["samples"]
+    fusion = tr.fusion["uav1"]
+    assert fusion["accepted"].sum() == sum(u["fixes_fused"].values()) > 0
+    assert fusion["t_s"].max() <= t_stop
+    assert not tr.fixes.size and not tr.detections
+    # The UGV's trace: every fix it published, with the UAV's truth, and their hit points.
+    g = json.loads((out / "metrics-ugv1.json").read_text())
+    tg = read_trace(out / "trace-ugv1")
+    assert tg.fixes.size == g["ugvs"]["ugv1"]["fixes_published"] > 0
+    assert g["sim_duration_s"] >= t_stop and tg.fixes["t_s"].max() <= g["sim_duration_s"]
+    assert np.all(np.isfinite(tg.fixes["true_n_m"])) and tg.detections["ugv1"].size > 0
+    print(f"stopped at {t_stop:.2f} s: UAV trace {rows.size} samples, {fusion.size} fusion "
+          f"rows; UGV trace {tg.fixes.size} fixes, {tg.detections['ugv1'].size} hit points")

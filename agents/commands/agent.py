@@ -12,7 +12,10 @@ It prints one line when it starts stepping,
 ``agent ID done at t=T s`` (or ``stopped at``). With ``--out DIR`` it writes
 ``DIR/metrics-ID.json`` (schema ``swarm-relnav/metrics/1``) holding this
 agent's own block, errors against the scenario's truth: a UAV's ``uavs``
-block, a UGV's ``ugvs`` block, and the bus counters of its session.
+block, a UGV's ``ugvs`` block, and the bus counters of its session; and it
+streams its own rows of the sim's trace (`swarm_relnav.sim.trace`) into
+``DIR/trace-ID/``, flushed when the run ends, at ``duration_s`` or on
+SIGINT/SIGTERM alike.
 """
 
 from __future__ import annotations
@@ -35,11 +38,13 @@ from swarm_relnav.sim.metrics import (
     build_metrics,
     write_metrics,
 )
+from swarm_relnav.sim.trace import TraceWriter
 
 from ..beacon import BeaconAgent
 from ..realtime import LoopStats, RealtimeLoop, SwarmClock, agree_epoch
 from ..scenario import BUILTIN, Scenario, load_scenario
 from ..scoring import sample_uav, score_fixes
+from ..tracing import AgentTracer
 from ..uav import UavAgent
 from ..ugv import UgvAgent
 from ..world import World
@@ -76,7 +81,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-in", type=float, default=0.0, metavar="S",
                    help="if this agent opens the run: start the swarm clock S wall seconds "
                         "from now, giving the others time to join (default 0)")
-    p.add_argument("--out", metavar="DIR", help="write DIR/metrics-ID.json at the end")
+    p.add_argument("--out", metavar="DIR", help="write DIR/metrics-ID.json at the end and "
+                   "the agent's trace into DIR/trace-ID/")
     add_zenoh_arguments(p)
     g = p.add_argument_group("mavlink (uav only)")
     g.add_argument("--mavlink", metavar="URL",
@@ -127,10 +133,12 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 class _Recorder:
-    """This agent's metrics block, against the scenario's truth (as `sim` computes it)."""
+    """This agent's metrics block and, with a ``tracer``, its trace rows, against the
+    scenario's truth (as `sim` computes them)."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: World, tracer: AgentTracer | None = None) -> None:
         self.world = world
+        self.tracer = tracer
         self.uavs: dict[str, UavMetrics] = {}
         self.ugvs: dict[str, UgvMetrics] = {}
 
@@ -138,13 +146,31 @@ class _Recorder:
         m = self.uavs.get(agent.id)
         if m is None:
             m = self.uavs[agent.id] = UavMetrics(agent.aiding.config.kinds, NO_AIDING)
-        sample_uav(self.world, m, agent, t)
+        p_true, nees = sample_uav(self.world, m, agent, t)
+        if self.tracer is not None:
+            self.tracer.uav_sample(agent, t, p_true, nees)
 
     def on_scan(self, agent: UgvAgent, scan, pose, fixes, per_scan) -> None:
         """UgvAgent observer: ``fixes`` published after this scan (``per_scan``: its detections)."""
         m = self.ugvs.setdefault(agent.id, UgvMetrics())
         m.add_scan()
+        if self.tracer is not None:
+            self.tracer.detections(agent, scan, pose, per_scan)
         score_fixes(self.world, m, fixes)
+
+    def on_publish(self, key: str, msg) -> None:
+        """Agent hook: every message it published (fixes go into the trace)."""
+        self.tracer.published(msg)
+
+    def stepper(self, agent):
+        """``agent.step``, followed for a traced UAV by the rows of the fixes it handled."""
+        if self.tracer is None or not isinstance(agent, UavAgent):
+            return agent.step
+
+        def step(t_end_s: float) -> None:
+            agent.step(t_end_s)
+            self.tracer.fusions(agent)
+        return step
 
     def finish(self, agent) -> None:
         if isinstance(agent, UavAgent) and agent.id in self.uavs:
@@ -218,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
     conf = config_from_args(args)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    bus = service = agent = bridge = None
+    bus = service = agent = bridge = trace = None
     try:
         world = World(sc, seed)
         bus = RelnavBus.open(conf, sc.swarm)
@@ -234,26 +260,33 @@ def run(args: argparse.Namespace) -> int:
                                f"the {sc.duration_s:g} s run at speed {args.speed:g} ended "
                                f"{(clock.now() - sc.duration_s) / args.speed:.1f} s ago")
         bus.clock = clock.now     # receive stamps in swarm time, before anything subscribes
-        rec = _Recorder(world)
+        if args.out:
+            trace = TraceWriter(Path(args.out) / f"trace-{args.id}")
+        rec = _Recorder(world, None if trace is None else AgentTracer(world, trace))
         agent, bridge = _make_agent(args, spec, sc, world, bus, seed, clock, rec)
+        if trace is not None:
+            agent.on_publish = rec.on_publish
         print(f"agent {args.id} ({args.role}) epoch {agreement.epoch_unix_s:.3f} "
               f"({agreement.source}) speed {args.speed:g}", flush=True)
         if clock.now() > 0.0 and hasattr(agent, "skip_to"):
             agent.skip_to(clock.now())      # a late rover scans from now on
         wake = agent.fixes.wait if isinstance(agent, UavAgent) else None
-        loop = RealtimeLoop(agent.step, clock, sc.step_s, sc.duration_s, stop, name=args.id,
-                            wait_for_input=wake)
+        loop = RealtimeLoop(rec.stepper(agent), clock, sc.step_s, sc.duration_s, stop,
+                            name=args.id, wait_for_input=wake)
         st = loop.run()
         rec.finish(agent)
         log.info("%s: %d steps, %d catch-up steps, started %.3f s late, then largest lag "
                  "%.3f s", args.id, st.steps, st.catchups, st.late_start_s, st.max_lag_s)
         if args.out:
             path = _write_metrics(Path(args.out), sc, seed, st, rec, agent, bus)
-            log.info("%s: wrote %s", args.id, path)
+            trace.close()
+            log.info("%s: wrote %s and %s", args.id, path, trace.out_dir)
         print(f"agent {args.id} {'stopped' if st.stopped else 'done'} at t={st.t_end_s:.3f} s",
               flush=True)
         return 0
     finally:
+        if trace is not None:
+            trace.close()     # the rows so far, whatever ended the run (closing is idempotent)
         if bridge is not None:
             bridge.stop()
         if agent is not None:
