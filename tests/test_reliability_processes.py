@@ -167,11 +167,17 @@ def test_sigint_or_sigterm_mid_run_writes_the_partial_metrics_and_trace(tmp_path
     assert fusion["accepted"].sum() == sum(u["fixes_fused"].values()) > 0
     assert fusion["t_s"].max() <= t_stop
     assert not tr.fixes.size and not tr.detections
-    # The UGV's trace: every fix it published, with the UAV's truth, and their hit points.
+    # The UGV's trace: every fix it published and their hit points; a fix for uav1 with
+    # its truth, one for "unknown" (no UAV alive to associate it with, after the UAV
+    # stopped) without.
     g = json.loads((out / "metrics-ugv1.json").read_text())
     tg = read_trace(out / "trace-ugv1")
     assert tg.fixes.size == g["ugvs"]["ugv1"]["fixes_published"] > 0
     assert g["sim_duration_s"] >= t_stop and tg.fixes["t_s"].max() <= g["sim_duration_s"]
-    assert np.all(np.isfinite(tg.fixes["true_n_m"])) and tg.detections["ugv1"].size > 0
+    known = tg.fixes["target"] == "uav1"
+    assert np.count_nonzero(known & (tg.fixes["t_s"] < t_stop)) > 0
+    assert np.all(np.isfinite(tg.fixes["true_n_m"][known]))
+    assert np.all(np.isnan(tg.fixes["true_n_m"][~known]))
+    assert tg.detections["ugv1"].size > 0
     print(f"stopped at {t_stop:.2f} s: UAV trace {rows.size} samples, {fusion.size} fusion "
           f"rows; UGV trace {tg.fixes.size} fixes, {tg.detections['ugv1'].size} hit points")
