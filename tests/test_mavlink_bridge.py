@@ -481,6 +481,15 @@ def test_random_bytes_never_stop_the_bridge():
             sock.sendto(bytes(data), dest)
         # a real frame of an id the common dialect does not know (unknown, skipped)
         sock.sendto(bytes([0xFD, 1, 0, 0, 0, 1, 1, 0x60, 0xEA, 0, 0, 0, 0]), dest)
+        # Let the bridge work through the burst first: on a loaded machine the socket's
+        # receive buffer overflows and the kernel drops datagrams, the request among them.
+        seen, deadline = None, time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            time.sleep(0.2)
+            now = (bridge.stats()["rx_bad_data"], bridge.stats()["rx_unknown"])
+            if now == seen:
+                break
+            seen = now
         # truncated frame, then a valid request: must still be answered
         sock.sendto(mav.timesync_encode(0, 1).pack(mav)[:7], dest)
         sock.sendto(mav.timesync_encode(0, 4242).pack(mav), dest)
