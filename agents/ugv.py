@@ -67,6 +67,7 @@ class UgvAgent(Agent):
             BeamModel, {k: v for k, v in s.beam.items() if k != "exact"}, f"{where}.beam")
         det = dict(s.detector)
         det.setdefault("ground_d_m", sc.ground_d_m)
+        det.setdefault("state_min_std_m", s.assoc_min_std_m)
         self.detector = LaserDetector(self.geometry, dataclass_from_table(
             DetectorConfig, det, f"{where}.detector"), self.mount, src=spec.id)
         warm_up(self.geometry, self.detector.config, self.mount)
@@ -91,7 +92,6 @@ class UgvAgent(Agent):
         self._offsets: dict[int, tuple[float, ...]] = {}
         self._still_state: tuple | None = None
         self.uav_states: dict[str, NavState] = {}
-        self._assoc: dict[str, tuple[NavState, NavState]] = {}
         self.observer = observer          # called with (agent, scan, fixes)
         self._next_scan_t = 0.0
         self._state_key = f"relnav/{bus.swarm}/state/{spec.id}"
@@ -167,7 +167,7 @@ class UgvAgent(Agent):
         s = self.spec
         phi = pose.phi_s_rad
         members = w.ugv_boxes(tm, exclude=self.id)
-        fixes = self.detector.process(scan, pose, self._assoc_states(), members)
+        fixes = self.detector.process(scan, pose, list(self.uav_states.values()), members)
         C_ns, _ = pose.scanner_pose(self.mount)
         closed = []
         for fx in fixes:
@@ -196,8 +196,12 @@ class UgvAgent(Agent):
         return None if s is None else (np.asarray(s.p_n), np.asarray(s.v_n),
                                        quat_to_dcm(np.asarray(s.q_nb)))
 
-    def _pose(self, t: float, phi: float) -> ObserverPose:
-        """What the rover believes of its pose at ``t`` (truth plus its own error)."""
+    def _pose(self, t: float, phi: float,
+              truth: tuple[np.ndarray, np.ndarray] | None = None) -> ObserverPose:
+        """What the rover believes of its pose at ``t`` (truth plus its own error).
+
+        ``truth``: the true ``(p_n, C_nb)`` at ``t`` when the caller has it.
+        """
         spec = self.spec
         mav = self._believed(t)
         if mav is not None:
@@ -208,7 +212,8 @@ class UgvAgent(Agent):
         if key is not None and key in self._pose_cache:
             return self._pose_cache[key]
         s, traj = self.spec, self.traj
-        pose = ObserverPose(traj.p_n(t) + self.pos_err_n, self.C_err @ traj.C_nb(t), phi,
+        p_n, C_nb = truth if truth is not None else (traj.p_n(t), traj.C_nb(t))
+        pose = ObserverPose(p_n + self.pos_err_n, self.C_err @ C_nb, phi,
                             cov_pos_n=np.full(3, s.pos_std_m**2),
                             cov_att_n=np.full(3, s.att_std_rad**2),
                             sigma_phi_rad=s.scanner.encoder_std_rad)
@@ -230,11 +235,15 @@ class UgvAgent(Agent):
 
     def _simulate(self, t0: float, phi: float) -> tuple:
         """One sweep: ray-cast only when a UAV can be in it, else the cached static scene."""
-        w, mount, traj = self.world, self.mount, self.traj
+        w, mount = self.world, self.mount
         tm = t0 + self._mid_s
-        pose = self._pose(tm, phi)
-        true_pose = mount.scanner_pose(traj.p_n(tm), traj.C_nb(tm), phi) if not self._static \
-            else self._true_pose(phi)
+        if self._static:
+            true_pose = self._true_pose(phi)
+            pose = self._pose(tm, phi)
+        else:
+            p_mid, C_mid = w.sweep_truth(self.id, t0, (self._mid_s,))
+            true_pose = mount.scanner_pose(p_mid[0], C_mid[0], phi)
+            pose = self._pose(tm, phi, (p_mid[0], C_mid[0]))
         near = self._near_uavs(t0, *true_pose)
         if self._static and not near:
             exact = self._static_ranges.get(phi)
@@ -243,26 +252,26 @@ class UgvAgent(Agent):
                     tm, exclude=self.id), w.scenario.ground_d_m).ranges_m
                 self._static_ranges[phi] = exact
             return LaserScan(self._beam_on(exact), self.geometry, t0, phi), pose
-
-        def pose_at(t):
-            return true_pose if self._static else mount.scanner_pose(traj.p_n(t), traj.C_nb(t),
-                                                                     phi)
-
         # Two sub-sweeps: each ray within 6 ms of its pose instant (3 cm at 5 m/s).
         n_groups = 2 if near else 1
-        static_boxes = w.clutter + w.ugv_boxes(tm, exclude=self.id) if self._static else None
         offsets = self._group_offsets(n_groups)
         times = t0 + np.asarray(offsets)
         uav_boxes = w.uav_boxes_sweep(t0, offsets, near)
+        if self._static:
+            poses = [true_pose] * n_groups
+            rest = [w.clutter + w.ugv_boxes(tm, exclude=self.id)] * n_groups
+        else:
+            p_g, C_g = w.sweep_truth(self.id, t0, offsets)
+            poses = [mount.scanner_pose(p_g[g], C_g[g], phi) for g in range(n_groups)]
+            rest = [w.clutter + boxes for boxes in w.ugv_boxes_sweep(t0, offsets, self.id)]
 
-        def targets_at(t):
-            k = int(np.argmin(np.abs(times - t)))
-            rest = static_boxes if static_boxes is not None else \
-                w.clutter + w.ugv_boxes(t, exclude=self.id)
-            return uav_boxes[k] + rest
+        def group(t: float) -> int:
+            return int(np.argmin(np.abs(times - t)))
 
-        scan = simulate_sweep(self.geometry, t0, pose_at, targets_at, w.scenario.ground_d_m,
-                              self.beam, self.rng, phi_s_rad=phi, n_groups=n_groups)
+        scan = simulate_sweep(self.geometry, t0, lambda t: poses[group(t)],
+                              lambda t: uav_boxes[group(t)] + rest[group(t)],
+                              w.scenario.ground_d_m, self.beam, self.rng, phi_s_rad=phi,
+                              n_groups=n_groups)
         return scan, pose
 
     def _group_offsets(self, n_groups: int) -> tuple[float, ...]:
@@ -292,18 +301,6 @@ class UgvAgent(Agent):
             r = self.beam.sample(r, g.range_max_m, self.rng)
         r[~((r >= g.range_min_m) & (r <= g.range_max_m))] = np.nan
         return r
-
-    def _assoc_states(self) -> list[NavState]:
-        """UAV states for association, their std floored: a UAV's own covariance may be
-        optimistic, and an unmatched detection would go out as "unknown" and be lost."""
-        floor = self.spec.scanner.assoc_min_std_m
-        for uid, st in self.uav_states.items():
-            if self._assoc.get(uid, (None,))[0] is not st:
-                a = st
-                if np.min(st.pos_std_m) < floor:
-                    a = dataclasses.replace(st, pos_std_m=np.maximum(st.pos_std_m, floor))
-                self._assoc[uid] = (st, a)
-        return [self._assoc[uid][1] for uid in self.uav_states]
 
     def _publish_state(self, t: float) -> None:
         mav = self._believed(t)

@@ -28,6 +28,8 @@ __all__ = ["World", "SimulatedImu", "imu_spec_of", "SWEEP_GRID_S"]
 SWEEP_GRID_S = 0.025
 """Scan period: every rover's sweeps start on multiples of it."""
 _SWEEP_CHUNK = 80            # sweeps per vectorised truth evaluation (2 s)
+_ROVER_SIZE_M = np.array([1.0, 0.7, 0.5])
+_ROVER_DZ_M = -0.05          # the rover box's centre above its body origin (m, down)
 
 
 def imu_spec_of(spec: UavSpec) -> ImuSpec:
@@ -101,6 +103,7 @@ class World:
         self.origin = Origin.from_tuple(sc.origin_lla)
         self.uav_traj = {u.id: _uav_trajectory(u, sc.nominal_duration_s) for u in sc.uavs}
         self.ugv_traj = {g.id: _ugv_trajectory(g) for g in sc.ugvs}
+        self._traj: dict[str, Trajectory] = {**self.uav_traj, **self.ugv_traj}
         self.beacon_p_n = {b.id: np.array(b.position_n_m) for b in sc.beacons}
         self.uav_size = {u.id: np.array(u.size_m) for u in sc.uavs}
         # Farthest a box point can be from its centre, plus 25 ms of motion at 10 m/s.
@@ -126,44 +129,64 @@ class World:
         return SimulatedImu(self.uav_traj[uav_id], self.origin, imu_spec_of(spec),
                             scenario_rng(self.scenario, self.seed, f"{uav_id}/imu"))
 
-    def uav_boxes_sweep(self, t0: float, offsets_s: tuple[float, ...],
-                        only) -> list[list[Cuboid]]:
-        """Cuboids of the UAVs in ``only`` at each sub-sweep instant ``t0 + offsets_s[g]``.
+    def sweep_truth(self, agent_id: str, t0: float,
+                    offsets_s: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Position (G, 3) and attitude (G, 3, 3) of a UAV or rover at ``t0 + offsets_s``.
 
         Sweeps start on the 25 ms scan grid: the truth of a 2 s chunk of sweeps
-        is evaluated per UAV in one vectorised call and each cuboid built once,
-        shared by every rover with the same sweep layout. A ``t0`` off the grid
-        is evaluated directly.
+        is evaluated per trajectory in one vectorised call and shared by every
+        rover with the same sweep layout. A ``t0`` off the grid is evaluated directly.
         """
+        traj = self._traj[agent_id]
         k = round(t0 / SWEEP_GRID_S)
         if abs(k * SWEEP_GRID_S - t0) > 1e-9:
             times = t0 + np.asarray(offsets_s)
-            out: list[list[Cuboid]] = [[] for _ in offsets_s]
-            for uid in only:
-                p, C = self.uav_traj[uid].p_n(times), self.uav_traj[uid].C_nb(times)
-                for g in range(len(offsets_s)):
-                    out[g].append(Cuboid(p[g], C[g], self.uav_size[uid]))
-            return out
+            return traj.p_n(times), traj.C_nb(times)
         chunk = k // _SWEEP_CHUNK
         if chunk != self._sweep_chunk:
             self._sweep_chunk, self._sweep_truth, self._sweep_boxes = chunk, {}, {}
-        out = [[] for _ in offsets_s]
+        truth = self._sweep_truth.get((agent_id, offsets_s))
+        if truth is None:
+            t = ((chunk * _SWEEP_CHUNK + np.arange(_SWEEP_CHUNK))[:, None] * SWEEP_GRID_S
+                 + np.asarray(offsets_s)[None, :]).ravel()
+            g = len(offsets_s)
+            truth = (traj.p_n(t).reshape(_SWEEP_CHUNK, g, 3),
+                     traj.C_nb(t).reshape(_SWEEP_CHUNK, g, 3, 3))
+            self._sweep_truth[agent_id, offsets_s] = truth
         i = k - chunk * _SWEEP_CHUNK
-        for uid in only:
-            truth = self._sweep_truth.get((uid, offsets_s))
-            if truth is None:
-                t = ((chunk * _SWEEP_CHUNK + np.arange(_SWEEP_CHUNK))[:, None] * SWEEP_GRID_S
-                     + np.asarray(offsets_s)[None, :]).ravel()
-                truth = self.uav_traj[uid].p_n(t), self.uav_traj[uid].C_nb(t)
-                self._sweep_truth[uid, offsets_s] = truth
+        return truth[0][i], truth[1][i]
+
+    def _sweep_box(self, agent_id: str, t0: float, offsets_s: tuple[float, ...], g: int,
+                   size_m: np.ndarray, dz_m: float = 0.0) -> Cuboid:
+        """The box of ``agent_id`` at sub-sweep ``g``, built once per sweep for all rovers."""
+        key = (agent_id, t0, offsets_s, g)
+        box = self._sweep_boxes.get(key)
+        if box is None:
+            p, C = self.sweep_truth(agent_id, t0, offsets_s)
+            box = Cuboid(p[g] + np.array([0.0, 0.0, dz_m]), C[g], size_m)
+            if abs(round(t0 / SWEEP_GRID_S) * SWEEP_GRID_S - t0) <= 1e-9:
+                self._sweep_boxes[key] = box      # dropped with its chunk
+        return box
+
+    def uav_boxes_sweep(self, t0: float, offsets_s: tuple[float, ...],
+                        only) -> list[list[Cuboid]]:
+        """Cuboids of the UAVs in ``only`` at each sub-sweep instant ``t0 + offsets_s[g]``."""
+        return [[self._sweep_box(uid, t0, offsets_s, g, self.uav_size[uid]) for uid in only]
+                for g in range(len(offsets_s))]
+
+    def ugv_boxes_sweep(self, t0: float, offsets_s: tuple[float, ...],
+                        exclude: str | None = None) -> list[list[Cuboid]]:
+        """The rovers' boxes (see `ugv_boxes`) at each sub-sweep instant."""
+        out: list[list[Cuboid]] = [[] for _ in offsets_s]
+        for gid, traj in self.ugv_traj.items():
+            if gid == exclude:
+                continue
             for g in range(len(offsets_s)):
-                key = (uid, offsets_s, i, g)
-                box = self._sweep_boxes.get(key)
-                if box is None:
-                    j = i * len(offsets_s) + g
-                    box = self._sweep_boxes[key] = Cuboid(truth[0][j], truth[1][j],
-                                                          self.uav_size[uid])
-                out[g].append(box)
+                if isinstance(traj, Stationary):
+                    out[g].append(self.ugv_boxes(t0, only=gid)[0])
+                else:
+                    out[g].append(self._sweep_box(gid, t0, offsets_s, g, _ROVER_SIZE_M,
+                                                  _ROVER_DZ_M))
         return out
 
     def uav_p_n_fast(self, t: float) -> dict[str, np.ndarray]:
@@ -185,16 +208,17 @@ class World:
     def uav_p_n(self, t: float) -> dict[str, np.ndarray]:
         return {uid: traj.p_n(t) for uid, traj in self.uav_traj.items()}
 
-    def ugv_boxes(self, t: float, exclude: str | None = None) -> list[Cuboid]:
+    def ugv_boxes(self, t: float, exclude: str | None = None,
+                  only: str | None = None) -> list[Cuboid]:
         """Rovers as boxes (1.0 x 0.7 x 0.5 m) for the other rovers' scanners."""
         out = []
         for gid, traj in self.ugv_traj.items():
-            if gid == exclude:
+            if gid == exclude or (only is not None and gid != only):
                 continue
             box = self._still_boxes.get(gid)
             if box is None:
-                p = traj.p_n(t) + np.array([0.0, 0.0, -0.05])
-                box = Cuboid(p, traj.C_nb(t), np.array([1.0, 0.7, 0.5]))
+                p = traj.p_n(t) + np.array([0.0, 0.0, _ROVER_DZ_M])
+                box = Cuboid(p, traj.C_nb(t), _ROVER_SIZE_M)
                 if isinstance(traj, Stationary):
                     self._still_boxes[gid] = box
             out.append(box)

@@ -37,31 +37,32 @@ HIT, SHORT, MAX, RAND = 0, 1, 2, 3
 
 
 @kernel
-def _draw(true_m: np.ndarray, cum_hit: float, cum_short: float, cum_max: float,
-          sigma_near_m: float, sigma_far_m: float, sigma_switch_m: float,
-          lambda_short_per_m: float, range_max_m: float,
-          rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """One reading per ray: a uniform picks the component, a second draw its value."""
+def _draw(true_m: np.ndarray, u_m: np.ndarray, noise: np.ndarray, cum_hit: float,
+          cum_short: float, cum_max: float, sigma_near_m: float, sigma_far_m: float,
+          sigma_switch_m: float, lambda_short_per_m: float,
+          range_max_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """One reading per ray from two uniforms ``u_m`` (2, R) and a standard normal ``noise`` (R,).
+
+    ``u_m[0]`` picks the component; ``u_m[1]`` places a short or random reading.
+    """
     out = np.empty(true_m.size)
     comp = np.empty(true_m.size, dtype=np.int8)
     for i in range(true_m.size):
-        r = true_m[i]
-        u = rng.random()
+        r, u = true_m[i], u_m[0, i]
         if u < cum_hit:
             comp[i] = HIT
-            sigma = sigma_near_m if r <= sigma_switch_m else sigma_far_m
-            out[i] = r + sigma * rng.standard_normal()
+            out[i] = r + (sigma_near_m if r <= sigma_switch_m else sigma_far_m) * noise[i]
         elif u < cum_short:
             # Inverse CDF of the exponential truncated to [0, r*] (Thrun Eq. 6.7).
             comp[i] = SHORT
             tail = 1.0 - math.exp(-lambda_short_per_m * r)
-            out[i] = -math.log1p(-rng.random() * tail) / lambda_short_per_m
+            out[i] = -math.log1p(-u_m[1, i] * tail) / lambda_short_per_m
         elif u < cum_max:
             comp[i] = MAX
             out[i] = math.nan
         else:
             comp[i] = RAND
-            out[i] = rng.random() * range_max_m
+            out[i] = u_m[1, i] * range_max_m
     return out, comp
 
 
@@ -129,10 +130,13 @@ class BeamModel:
         component : ndarray of int8, shape (R,)
             HIT, SHORT, MAX or RAND per ray.
         """
-        return _draw(np.asarray(true_m, dtype=float), self.z_hit, self.z_hit + self.z_short,
+        true_m = np.asarray(true_m, dtype=float)
+        u = rng.random((2, true_m.size))
+        noise = rng.standard_normal(true_m.size)
+        return _draw(true_m, u, noise, self.z_hit, self.z_hit + self.z_short,
                      self.z_hit + self.z_short + self.z_max, self.sigma_near_m,
                      self.sigma_far_m, self.sigma_switch_m, self.lambda_short_per_m,
-                     float(range_max_m), rng)
+                     float(range_max_m))
 
     def sample(self, true_m: np.ndarray, range_max_m: float,
                rng: np.random.Generator) -> np.ndarray:

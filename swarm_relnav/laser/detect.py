@@ -67,6 +67,8 @@ class DetectorConfig:
     centre : "model" or "centroid".
     centroid_spread_m, model_spread_m : in-plane centre-estimate σ of each method.
     gate_chi2, ambiguity_chi2 : association gate and ambiguity margin on d².
+    state_min_std_m : floor on each UAV's broadcast position σ in the association (a
+        UAV's own covariance may be optimistic; an unmatched fix goes out as "unknown").
     ground_d_m, ground_tol_m : ground plane (D in n) and its rejection band.
     member_margin_m : inflation of known members' boxes.
     background, background_bins, learn_scans, background_alpha, background_margin_m,
@@ -94,6 +96,7 @@ class DetectorConfig:
     model_spread_m: float = 0.03
     gate_chi2: float = 11.34
     ambiguity_chi2: float = 4.0
+    state_min_std_m: float = 0.0
     ground_d_m: float | None = None
     ground_tol_m: float = 0.2
     member_margin_m: float = 0.2
@@ -382,7 +385,8 @@ class LaserDetector:
         t_mid = sum(times) / len(times)               # all hits of one scan: within 25 ms
         uav_p = np.array([s.p_n + s.v_n * (t_mid - s.t) for s in states]).reshape(-1, 3)
         uav_cov = np.zeros((len(states), 3, 3))
-        uav_cov[:, _AXES, _AXES] = np.array([s.pos_std_m for s in states]).reshape(-1, 3) ** 2
+        std = np.array([s.pos_std_m for s in states]).reshape(-1, 3)
+        uav_cov[:, _AXES, _AXES] = np.maximum(std, cfg.state_min_std_m) ** 2
         match = associate(det_p, det_cov, uav_p, uav_cov, cfg.gate_chi2, cfg.ambiguity_chi2)
         fixes = []
         self.last_fix_rays = [rays for rays, _, _ in confirmed]
