@@ -265,8 +265,11 @@ class UgvAgent(Agent):
             poses = [mount.scanner_pose(p_g[g], C_g[g], phi) for g in range(n_groups)]
             rest = [w.clutter + boxes for boxes in w.ugv_boxes_sweep(t0, offsets, self.id)]
 
+        index = {float(t): g for g, t in enumerate(times)}
+
         def group(t: float) -> int:
-            return int(np.argmin(np.abs(times - t)))
+            g = index.get(float(t))
+            return g if g is not None else int(np.argmin(np.abs(times - t)))
 
         scan = simulate_sweep(self.geometry, t0, lambda t: poses[group(t)],
                               lambda t: uav_boxes[group(t)] + rest[group(t)],

@@ -6,6 +6,8 @@ an agent estimates reaches the others only as messages on Zenoh.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from swarm_relnav.earth import Origin
@@ -94,6 +96,38 @@ class SimulatedImu:
             self._i += 1
 
 
+class _MemberTruth(Mapping):
+    """id -> true position (3,) at one instant, computed on first access."""
+
+    def __init__(self, world: World, t: float) -> None:
+        self._world, self._t = world, t
+        self._ids = [*world.uav_traj, *world.ugv_traj, *world.beacon_p_n]
+        self._cache: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, member_id: str) -> np.ndarray:
+        p = self._cache.get(member_id)
+        if p is None:
+            w = self._world
+            if member_id in w.uav_traj:
+                p = w.uav_p_n_fast(self._t)[member_id]
+            elif member_id in w.ugv_traj:
+                p = w.ugv_traj[member_id].p_n(self._t)
+            else:
+                p = w.beacon_p_n[member_id]
+            self._cache[member_id] = p
+        return p
+
+    def __contains__(self, member_id: object) -> bool:
+        w = self._world
+        return member_id in w.uav_traj or member_id in w.ugv_traj or member_id in w.beacon_p_n
+
+    def __iter__(self):
+        return iter(self._ids)
+
+    def __len__(self) -> int:
+        return len(self._ids)
+
+
 class World:
     """Truth of every agent and object of a scenario for one seed."""
 
@@ -113,7 +147,9 @@ class World:
         self._sweep_truth: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._sweep_boxes: dict[tuple, Cuboid] = {}
         self._still_boxes: dict[str, Cuboid] = {}
-        self._grid: dict[str, np.ndarray] = {}
+        self._grid = np.empty((0, 401, 3))
+        self._fast_t: float | None = None
+        self._fast_p: dict[str, np.ndarray] = {}
         self.clutter = [Cuboid(np.array(b.centre_n_m), rot_z(b.yaw_rad), np.array(b.size_m))
                         for b in sc.clutter]
         # Each rover's own pose error: a constant offset drawn once (its navigation is
@@ -195,15 +231,21 @@ class World:
         Linear interpolation; the error is below a dt^2/8 = 3e-6 m for the
         accelerations flown here. For cheap visibility tests, not for ray casting.
         """
+        if self._fast_t == t:
+            return self._fast_p
         k = int(t // 2.0)
         if self._grid_k != k:
             tg = k * 2.0 + np.arange(401) * 0.005
-            self._grid = {uid: tr.p_n(tg) for uid, tr in self.uav_traj.items()}
+            self._grid = np.array([tr.p_n(tg) for tr in self.uav_traj.values()]).reshape(
+                len(self.uav_traj), 401, 3)
             self._grid_k = k
         x = (t - k * 2.0) / 0.005
         i = min(int(x), 399)
         f = x - i
-        return {uid: g[i] + f * (g[i + 1] - g[i]) for uid, g in self._grid.items()}
+        g0 = self._grid[:, i]
+        p = g0 + f * (self._grid[:, i + 1] - g0)
+        self._fast_t, self._fast_p = t, dict(zip(self.uav_traj, p, strict=True))
+        return self._fast_p
 
     def uav_p_n(self, t: float) -> dict[str, np.ndarray]:
         return {uid: traj.p_n(t) for uid, traj in self.uav_traj.items()}
@@ -224,9 +266,7 @@ class World:
             out.append(box)
         return out
 
-    def member_p_n(self, t: float) -> dict[str, np.ndarray]:
-        """True positions of every swarm member (for radio ranging; UAVs interpolated)."""
-        out = dict(self.uav_p_n_fast(t))
-        out.update({gid: tr.p_n(t) for gid, tr in self.ugv_traj.items()})
-        out.update(self.beacon_p_n)
-        return out
+    def member_p_n(self, t: float) -> Mapping[str, np.ndarray]:
+        """True positions of every swarm member at ``t`` (for radio ranging; UAVs
+        interpolated), evaluated only for the ids looked up."""
+        return _MemberTruth(self, t)

@@ -173,3 +173,41 @@ def test_any_wire_valid_fix_keeps_the_filter_healthy(cov, dp, dt, seq):
         fix = dataclasses.replace(fix, seq=(fix.seq + 1) % 2**32)
     asym, dq, finite = _health(ekf)
     assert finite and asym <= 1e-9 and dq <= 1e-9
+
+
+@pytest.mark.slow
+def test_swarm_large_keeps_every_filter_healthy():
+    """The whole swarm_large scenario, every UAV's filter checked each 10 s of flight.
+
+    CI flies 60 s; ``RELNAV_HEALTH_S=3600`` flies the simulated hour of issue 9
+    (the figures in docs/reliability.md come from that run).
+    """
+    import os
+
+    from agents.runner import SwarmRunner
+    from agents.scenario import load_scenario, resolve_scenario
+
+    duration_s = float(os.environ.get("RELNAV_HEALTH_S", "60"))
+    sc = dataclasses.replace(load_scenario(resolve_scenario("swarm_large")),
+                             duration_s=duration_s)
+    runner = SwarmRunner(sc, out_dir=None, trace=False)
+    worst = {"asym": 0.0, "dq": 0.0}
+    checks = []
+    record = runner._on_state
+
+    def on_state(agent, t):
+        record(agent, t)
+        if math.isclose(t % 10.0, 0.0, abs_tol=1e-6) or math.isclose(t % 10.0, 10.0,
+                                                                      abs_tol=1e-6):
+            asym, dq, finite = _health(agent.ekf)
+            assert finite and asym <= 1e-9 and dq <= 1e-9, (agent.id, t, asym, dq)
+            worst["asym"], worst["dq"] = max(worst["asym"], asym), max(worst["dq"], dq)
+            checks.append(float(np.linalg.eigvalsh(agent.ekf.P).min()))
+
+    runner._on_state = on_state
+    result = runner.run()
+    uavs = result.metrics["uavs"]
+    print(f"swarm_large {duration_s:.0f} s: {len(checks)} filter checks, max |P-P^T|/max|P| "
+          f"{worst['asym']:.1e}, max ||q|-1| {worst['dq']:.1e}, min eig(P) {min(checks):.1e}; "
+          f"resets {sum(u['resets'] for u in uavs.values())}, wall {result.wall_s:.0f} s")
+    assert len(checks) >= len(sc.uavs) * int(duration_s / 10.0) - len(sc.uavs)
