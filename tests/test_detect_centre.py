@@ -60,6 +60,8 @@ def _offsets(method: str, duration_s: float) -> np.ndarray:
 def test_centroid_offset_in_paper_range_and_model_within_5_cm():
     centroid = _offsets("centroid", 40.0)
     model = _offsets("model", 40.0)
+    print(f"centre offset: centroid mean {centroid.mean():.3f} m ({centroid.min():.2f}-"
+          f"{centroid.max():.2f}), model mean {model.mean():.3f} m (max {model.max():.3f})")
     assert centroid.size >= 20 and model.size >= 20          # 8 crossings, several fixes each
     assert 0.1 <= centroid.mean() <= 0.42
     assert model.mean() <= 0.05

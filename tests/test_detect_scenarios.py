@@ -135,6 +135,8 @@ def test_crossings_within_20_m_are_detected():
                      for ok, (_, f) in zip(near, fixes, strict=True))
         detected += any(ok and f.target == "uav1" for ok, (_, f) in zip(near, fixes, strict=True))
         n_cross += 1
+    print(f"crossings: {detected} of {n_cross} in line of sight detected, {hidden} hidden, "
+          f"{wrong} wrong")
     assert n_cross >= 110, (n_cross, hidden)
     assert detected / n_cross >= 0.99, (detected, n_cross)
     assert wrong == 0
@@ -158,6 +160,8 @@ def test_no_false_fixes_over_10000_scans_with_clutter_ground_and_random_readings
             t = (chunk * 1000 + k) * PERIOD_S
             scan = _scan(noisy[k], t)
             fixes += len(det.process(scan, POSE, [far_uav.state(t)]))
+    print(f"false fixes: {fixes} in 10,000 scans ({det.stats.segments} segments, "
+          f"{det.stats.candidates} candidates)")
     assert det.stats.scans == 10_000 + det.config.learn_scans
     assert fixes == 0
     assert det.stats.candidates > 50            # the noise did pass the size tests at times

@@ -79,6 +79,8 @@ def test_propagated_covariance_matches_monte_carlo():
             phi_s_rad=pose.phi_s_rad + rng.normal(0.0, pose.sigma_phi_rad))
         samples[i] = propagate_fix(x_s, np.zeros((3, 3)), MOUNT, pert).p_n
     mc = np.cov(samples.T)
+    print("variance ratio MC/propagated (N, E, D):",
+          " / ".join(f"{x:.2f}" for x in np.diag(mc) / np.diag(predicted)))
     np.testing.assert_allclose(np.diag(mc), np.diag(predicted), rtol=0.2)
     # The off-diagonal structure agrees too (correlation coefficients within 0.1).
     corr = lambda P: P / np.sqrt(np.outer(np.diag(P), np.diag(P)))  # noqa: E731
