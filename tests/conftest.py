@@ -1,10 +1,22 @@
-"""Shared test helpers: free loopback ports for Zenoh/MAVLink tests."""
+"""Shared test helpers: free loopback ports for Zenoh/MAVLink tests; compiled kernels."""
 
 from __future__ import annotations
 
 import socket
 
 import pytest
+
+
+def pytest_sessionstart(session) -> None:
+    """Compile (clean checkout) or load the laser kernels once, before any test starts.
+
+    The cache lands beside the modules, so agent processes that tests start later
+    load it instead of each compiling for tens of seconds inside a test's timeout.
+    """
+    from swarm_relnav.laser import ScanGeometry
+    from swarm_relnav.laser.warmup import warm_up
+
+    warm_up(ScanGeometry.paper())
 
 
 def free_tcp_port() -> int:

@@ -12,6 +12,9 @@ same array types as the real calls, until the detector confirms a fix.
 
 from __future__ import annotations
 
+import logging
+import time
+
 import numpy as np
 
 from swarm_relnav.errors import RelnavError
@@ -28,6 +31,8 @@ from .targets import Cuboid
 
 __all__ = ["warm_up"]
 
+log = logging.getLogger(__name__)
+
 
 def warm_up(geometry: ScanGeometry, config: DetectorConfig | None = None,
             mount: TurretMount | None = None) -> None:
@@ -35,6 +40,7 @@ def warm_up(geometry: ScanGeometry, config: DetectorConfig | None = None,
 
     Raises `RelnavError` if the synthetic UAV is not detected (the chain is broken).
     """
+    t0 = time.perf_counter()
     config = config or DetectorConfig()
     mount = mount or TurretMount()
     det = LaserDetector(geometry, config, mount, src="warmup")
@@ -59,3 +65,7 @@ def warm_up(geometry: ScanGeometry, config: DetectorConfig | None = None,
         fixes = det.process(scan, pose, [state], [rover])
     if not fixes:
         raise RelnavError("laser warm-up: the synthetic UAV was not detected")
+    took_s = time.perf_counter() - t0
+    if took_s > 5.0:
+        log.warning("laser kernels ready in %.0f s (compiled: the first run on a machine, or "
+                 "after a code change; later runs load them from the cache)", took_s)
