@@ -29,6 +29,7 @@ from swarm_relnav.laser import (
     simulate_sweep,
 )
 from swarm_relnav.laser.detect import DetectorConfig, LaserDetector
+from swarm_relnav.laser.simulate import sweep_groups
 from swarm_relnav.laser.warmup import warm_up
 from swarm_relnav.rotation import dcm_to_quat, quat_to_dcm, rotvec_to_dcm
 from swarm_relnav.wire import NavState, Scan
@@ -89,7 +90,6 @@ class UgvAgent(Agent):
         self._pose_cache: dict[float, ObserverPose] = {}
         self._true_pose_cache: dict[float, tuple] = {}
         self._mid_s = float(self.geometry.ray_offsets_s[-1]) / 2.0
-        self._offsets: dict[int, tuple[float, ...]] = {}
         self._still_state: tuple | None = None
         self.uav_states: dict[str, NavState] = {}
         self.observer = observer          # called with (agent, scan, fixes)
@@ -279,15 +279,7 @@ class UgvAgent(Agent):
 
     def _group_offsets(self, n_groups: int) -> tuple[float, ...]:
         """Instants `simulate_sweep` samples poses at, from ray 0 (mean ray time per group)."""
-        offsets = self._offsets.get(n_groups)
-        if offsets is None:
-            n = self.geometry.n_rays
-            bounds = np.linspace(0, n, n_groups + 1).round().astype(int)
-            off = self.geometry.ray_offsets_s
-            offsets = tuple(float(off[a:b].mean())
-                            for a, b in zip(bounds[:-1], bounds[1:], strict=True))
-            self._offsets[n_groups] = offsets
-        return offsets
+        return sweep_groups(self.geometry, n_groups)[1]
 
     def _true_pose(self, phi: float) -> tuple[np.ndarray, np.ndarray]:
         tp = self._true_pose_cache.get(phi)

@@ -71,9 +71,7 @@ class SimulatedImu:
         self.model = ImuErrorModel(spec, rng)
         self._chunk = max(1, int(round(chunk_s * spec.rate_hz)))
         self._next_k = 1
-        self._buf_t = np.empty(0)
-        self._buf_w = np.empty((0, 3))
-        self._buf_f = np.empty((0, 3))
+        self._rows: list[tuple[float, list[float], list[float]]] = []
         self._i = 0
 
     def _refill(self) -> None:
@@ -82,17 +80,19 @@ class SimulatedImu:
         t = k / self.spec.rate_hz
         w, f = ideal_imu_batch(self.traj, self.origin, t)
         w, f = self.model.corrupt_batch(t, w, f)
-        self._buf_t, self._buf_w, self._buf_f, self._i = t, w, f, 0
+        # Python floats: the filter consumes one sample at a time.
+        self._rows = list(zip(t.tolist(), w.tolist(), f.tolist(), strict=True))
+        self._i = 0
 
     def until(self, t_end: float):
         """Samples with time <= ``t_end`` not yet returned: iterator of (t, w_ib_b, f_b)."""
         while True:
-            if self._i >= self._buf_t.size:
+            if self._i >= len(self._rows):
                 self._refill()
-            t = self._buf_t[self._i]
-            if t > t_end + 1e-9:
+            row = self._rows[self._i]
+            if row[0] > t_end + 1e-9:
                 return
-            yield float(t), self._buf_w[self._i], self._buf_f[self._i]
+            yield row
             self._i += 1
 
 

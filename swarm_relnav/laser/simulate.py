@@ -11,6 +11,7 @@ true instant: 8 mm at 5 m/s relative speed, well inside the range noise.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 
@@ -24,7 +25,7 @@ from .raycast import cast_groups
 from .scan import LaserScan
 from .targets import Cuboid
 
-__all__ = ["simulate_scan", "simulate_sweep", "ScannerPoseAt", "TargetsAt"]
+__all__ = ["simulate_scan", "simulate_sweep", "sweep_groups", "ScannerPoseAt", "TargetsAt"]
 
 ScannerPoseAt = Callable[[float], tuple[np.ndarray, np.ndarray]]
 """``t_s -> (C_ns (3, 3), p_s_n (3,))``."""
@@ -105,6 +106,15 @@ def simulate_scan(geom: ScanGeometry, C_ns: np.ndarray, p_s_n: np.ndarray,
     return LaserScan(_finish(true_m, geom, beam, rng), geom, t_s, phi_s_rad)
 
 
+@functools.lru_cache(maxsize=64)
+def sweep_groups(geom: ScanGeometry, n_groups: int) -> tuple[list[int], tuple[float, ...]]:
+    """Ray bounds (n_groups + 1) of the sub-sweeps and each one's mean ray time after ray 0 (s)."""
+    bounds = np.linspace(0, geom.n_rays, n_groups + 1).round().astype(int)
+    off = geom.ray_offsets_s
+    return bounds.tolist(), tuple(float(off[a:b].mean())
+                                  for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+
+
 def simulate_sweep(geom: ScanGeometry, t0_s: float, scanner_pose_at: ScannerPoseAt,
                    targets_at: TargetsAt, ground_d_m: float | None = None,
                    beam: BeamModel | None = None, rng: np.random.Generator | None = None,
@@ -132,12 +142,11 @@ def simulate_sweep(geom: ScanGeometry, t0_s: float, scanner_pose_at: ScannerPose
     """
     if int(n_groups) != n_groups or not 1 <= n_groups <= geom.n_rays:
         raise InputError(f"n_groups must be an integer in 1..{geom.n_rays}, got {n_groups!r}")
-    bounds = np.linspace(0, geom.n_rays, int(n_groups) + 1).round().astype(int)
-    offsets = geom.ray_offsets_s
-    t_groups = [t0_s + offsets[a:b].mean() for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    bounds, offsets = sweep_groups(geom, int(n_groups))
+    t_groups = [t0_s + dt for dt in offsets]
     poses = [_check_pose(*scanner_pose_at(t)) for t in t_groups]
     box_p, box_C, half, radius = _box_arrays([targets_at(t) for t in t_groups])
-    true_m = cast_groups(geom.theta1_rad, geom.dtheta_rad, geom.cos_sin, bounds.tolist(),
+    true_m = cast_groups(geom.theta1_rad, geom.dtheta_rad, geom.cos_sin, bounds,
                          np.array([c for c, _ in poses]), np.array([p for _, p in poses]),
                          box_p, box_C, half, radius, ground_d_m)
     return LaserScan(_finish(true_m, geom, beam, rng), geom, t0_s, phi_s_rad)
