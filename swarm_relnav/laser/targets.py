@@ -25,16 +25,18 @@ _CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for s
 _FACE_AXES = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0))
 
 
-def _proper_rotation(c: list, tol: float = 1e-6) -> bool:
-    """``C^T C = I`` within ``tol`` and ``det C > 0``, on a nested 3x3 list."""
+def _proper_rotation(m: list, tol: float = 1e-6) -> bool:
+    """``C^T C = I`` within ``tol`` and ``det C > 0``, on a row-major list of 9 floats."""
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = m
+    cols = ((c00, c10, c20), (c01, c11, c21), (c02, c12, c22))
     for i in range(3):
         for j in range(i, 3):
-            d = c[0][i] * c[0][j] + c[1][i] * c[1][j] + c[2][i] * c[2][j]
-            if abs(d - (1.0 if i == j else 0.0)) > tol:
+            x, y = cols[i], cols[j]
+            dot = x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+            if abs(dot - (1.0 if i == j else 0.0)) > tol:
                 return False
-    det = (c[0][0] * (c[1][1] * c[2][2] - c[1][2] * c[2][1])
-           - c[0][1] * (c[1][0] * c[2][2] - c[1][2] * c[2][0])
-           + c[0][2] * (c[1][0] * c[2][1] - c[1][1] * c[2][0]))
+    det = (c00 * (c11 * c22 - c12 * c21) - c01 * (c10 * c22 - c12 * c20)
+           + c02 * (c10 * c21 - c11 * c20))
     return det > 0.0
 
 
@@ -61,19 +63,31 @@ class Cuboid:
     packed: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # Checked on floats: a simulator builds thousands of these per second.
+        # Checked on Python floats of one packed row: a simulator builds thousands per second.
         p = np.array(self.p_n, dtype=float)
         C = np.array(self.C_nb, dtype=float)
         size = np.array(self.size_m, dtype=float)
-        if p.shape != (3,) or not all(map(math.isfinite, p.tolist())):
+        if p.shape != (3,):
             raise InputError(f"Cuboid.p_n must be 3 finite numbers, got {self.p_n!r}")
-        if C.shape != (3, 3) or not all(map(math.isfinite, C.ravel().tolist())):
+        if C.shape != (3, 3):
             raise InputError("Cuboid.C_nb must be a finite 3x3 matrix")
-        if not _proper_rotation(C.tolist()):
-            raise InputError("Cuboid.C_nb must be a proper rotation matrix")
-        if size.shape != (3,) or not all(math.isfinite(x) and x > 0.0 for x in size.tolist()):
+        if size.shape != (3,):
             raise InputError(f"Cuboid.size_m must be 3 positive numbers, got {self.size_m!r}")
-        row = np.concatenate([p, C.ravel(), 0.5 * size, [0.5 * math.sqrt(size @ size)]])
+        row = np.empty(16)
+        row[0:3] = p
+        row[3:12] = C.ravel()
+        row[12:15] = 0.5 * size
+        vals = row.tolist()
+        if not all(map(math.isfinite, vals[0:3])):
+            raise InputError(f"Cuboid.p_n must be 3 finite numbers, got {self.p_n!r}")
+        if not all(map(math.isfinite, vals[3:12])):
+            raise InputError("Cuboid.C_nb must be a finite 3x3 matrix")
+        if not _proper_rotation(vals[3:12]):
+            raise InputError("Cuboid.C_nb must be a proper rotation matrix")
+        hx, hy, hz = vals[12:15]
+        if not (math.isfinite(hx + hy + hz) and min(hx, hy, hz) > 0.0):
+            raise InputError(f"Cuboid.size_m must be 3 positive numbers, got {self.size_m!r}")
+        row[15] = math.sqrt(hx * hx + hy * hy + hz * hz)
         for name, arr in (("p_n", p), ("C_nb", C), ("size_m", size), ("packed", row)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
