@@ -253,6 +253,9 @@ class LaserDetector:
         self._diag_m = float(np.linalg.norm(config.uav_size_m))
         self._across_m = self._diag_m / 2.0 / math.sqrt(3.0)
         self._all_rays = np.ones(geometry.n_rays, dtype=bool)
+        self._stack_key: tuple[int, ...] | None = None
+        self._stack_states: list[NavState] = []
+        self._stack: tuple[np.ndarray, ...] = ()
         self._seq = 0
         # Ray indices behind each fix of the latest `process` call, in its order.
         self.last_fix_rays: list[np.ndarray] = []
@@ -283,6 +286,23 @@ class LaserDetector:
             self._background.reset()
             self._bg_pose = self._last_pose
         return still
+
+    def _stacked(self, states: list[NavState]) -> tuple[np.ndarray, ...]:
+        """Positions (U, 3), velocities (U, 3), times (U,) and floored covariances (U, 3, 3)
+        of the UAV states; kept while the same state objects come back (they change at
+        their 10 Hz broadcast rate, scans come at 40 Hz)."""
+        # Only NavStates are immutable (read-only arrays); anything else is restacked.
+        key = tuple(map(id, states)) if all(type(s) is NavState for s in states) else None
+        if key is None or self._stack_key != key:
+            std = np.array([s.pos_std_m for s in states]).reshape(-1, 3)
+            cov = np.zeros((len(states), 3, 3))
+            cov[:, _AXES, _AXES] = np.maximum(std, self.config.state_min_std_m) ** 2
+            self._stack = (np.array([s.p_n for s in states]).reshape(-1, 3),
+                           np.array([s.v_n for s in states]).reshape(-1, 3),
+                           np.array([s.t for s in states], dtype=float), cov)
+            # The states themselves are kept too: an id is unique only while its object lives.
+            self._stack_key, self._stack_states = key, list(states)
+        return self._stack
 
     def _states(self, uav_states: Sequence[NavState]) -> list[NavState]:
         good = []
@@ -383,10 +403,8 @@ class LaserDetector:
         det_p = np.array([c.p_n for c in chain])
         det_cov = np.array([c.cov_n for c in chain])
         t_mid = sum(times) / len(times)               # all hits of one scan: within 25 ms
-        uav_p = np.array([s.p_n + s.v_n * (t_mid - s.t) for s in states]).reshape(-1, 3)
-        uav_cov = np.zeros((len(states), 3, 3))
-        std = np.array([s.pos_std_m for s in states]).reshape(-1, 3)
-        uav_cov[:, _AXES, _AXES] = np.maximum(std, cfg.state_min_std_m) ** 2
+        p0, v, t0, uav_cov = self._stacked(states)
+        uav_p = p0 + v * (t_mid - t0)[:, None]
         match = associate(det_p, det_cov, uav_p, uav_cov, cfg.gate_chi2, cfg.ambiguity_chi2)
         fixes = []
         self.last_fix_rays = [rays for rays, _, _ in confirmed]
