@@ -29,7 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from swarm_relnav.errors import InputError
-from swarm_relnav.jit import kernel, mm, mv
+from swarm_relnav.jit import kernel
 
 __all__ = ["FixGeometry", "ObserverPose", "MountLike", "propagate_fix"]
 
@@ -53,8 +53,32 @@ def _cov(name: str, value: object) -> np.ndarray:
     return P
 
 
+# Kernels here call only kernels of this module: Numba's cache is invalidated per file.
+@kernel
+def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` by loops: the 3x3 products inside kernels, without a BLAS call each."""
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            for j in range(B.shape[1]):
+                out[i, j] += a * B[k, j]
+    return out
+
+
+@kernel
+def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A @ x`` by loops (see `_mm`)."""
+    out = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            out[i] += A[i, k] * x[k]
+    return out
+
+
 @kernel
 def _rot_z(a: float) -> np.ndarray:
+    """Elementary rotation about z by ``a`` rad (as `swarm_relnav.rotation.rot_z`)."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -62,7 +86,8 @@ def _rot_z(a: float) -> np.ndarray:
 @kernel
 def _scanner_pose(C_nb: np.ndarray, p_b_n: np.ndarray, C_bl: np.ndarray, r_l_b: np.ndarray,
                   C_ts: np.ndarray, phi_s_rad: float) -> tuple[np.ndarray, np.ndarray]:
-    return mm(mm(mm(C_nb, C_bl), _rot_z(phi_s_rad)), C_ts), p_b_n + mv(C_nb, r_l_b)
+    """``(C_ns, p_s_n)``: ``C_nb C_bl Rz(φs) C_ts`` and ``p_b_n + C_nb r_l_b``."""
+    return _mm(_mm(_mm(C_nb, C_bl), _rot_z(phi_s_rad)), C_ts), p_b_n + _mv(C_nb, r_l_b)
 
 
 @dataclass(frozen=True)
@@ -126,15 +151,15 @@ def _chain(x_s: np.ndarray, cov_x_s: np.ndarray, C_ts: np.ndarray, C_bl: np.ndar
            cov_att_n: np.ndarray, cov_pos_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``rel_g`` (3,) and ``cov_n`` (3, 3) of the chain in the module docstring."""
     Rz = _rot_z(phi_s_rad)
-    x_t = mv(C_ts, x_s)
-    C_nl = mm(C_nb, C_bl)
-    rel_g = mv(C_nb, r_l_b) + mv(C_nl, mv(Rz, x_t))
-    C_ns = mm(mm(C_nl, Rz), C_ts)
-    j_phi = mv(C_nl, mv(Rz, np.array([-x_t[1], x_t[0], 0.0])))      # e_z × x_t
+    x_t = _mv(C_ts, x_s)
+    C_nl = _mm(C_nb, C_bl)
+    rel_g = _mv(C_nb, r_l_b) + _mv(C_nl, _mv(Rz, x_t))
+    C_ns = _mm(_mm(C_nl, Rz), C_ts)
+    j_phi = _mv(C_nl, _mv(Rz, np.array([-x_t[1], x_t[0], 0.0])))      # e_z × x_t
     S = np.array([[0.0, -rel_g[2], rel_g[1]], [rel_g[2], 0.0, -rel_g[0]],
                   [-rel_g[1], rel_g[0], 0.0]])                        # [rel_g ×]
-    cov = (mm(mm(C_ns, cov_x_s), C_ns.T) + sigma_phi_rad**2 * np.outer(j_phi, j_phi)
-           + mm(mm(S, cov_att_n), S.T) + cov_pos_n)
+    cov = (_mm(_mm(C_ns, cov_x_s), C_ns.T) + sigma_phi_rad**2 * np.outer(j_phi, j_phi)
+           + _mm(_mm(S, cov_att_n), S.T) + cov_pos_n)
     return rel_g, 0.5 * (cov + cov.T)
 
 

@@ -7,40 +7,21 @@ through a few hundred of them. Numba compiles the loops that carry this
 work to machine code once; the compiled code is cached next to the module
 (``cache=True``), so only the first run on a machine pays for compilation.
 
+Numba invalidates a cached kernel only when its own source file changes, so a kernel
+here calls only kernels of its own module and reads no arrays of another.
+
 ``error_model="numpy"``: division follows IEEE 754 (x/0 is ±inf, 0/0 is NaN)
 as in the NumPy code these kernels replace, instead of raising.
 """
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit as _njit
 
-__all__ = ["kernel", "mm", "mv"]
+__all__ = ["kernel"]
 
 
 def kernel(func):
     """Compile ``func`` with Numba in nopython mode, cached, IEEE division, GIL released."""
     return _njit(cache=True, nogil=True, error_model="numpy")(func)
 
-
-@kernel
-def mm(A, B):
-    """``A @ B`` by loops: for the 3×3 products inside kernels (no BLAS call per product)."""
-    out = np.zeros((A.shape[0], B.shape[1]))
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            a = A[i, k]
-            for j in range(B.shape[1]):
-                out[i, j] += a * B[k, j]
-    return out
-
-
-@kernel
-def mv(A, x):
-    """``A @ x`` by loops (see `mm`)."""
-    out = np.zeros(A.shape[0])
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            out[i] += A[i, k] * x[k]
-    return out

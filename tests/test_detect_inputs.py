@@ -69,3 +69,50 @@ def test_a_scan_whose_returns_are_all_ground_or_members_gives_no_fix():
     r[10] = 1.0          # one ray straight down to the ground below a 0.7 m high scanner
     pose = ObserverPose(np.array([0.0, 0.0, -0.7]), np.eye(3))
     assert det.process(LaserScan(r, geom, 0.0, 0.0), pose) == []
+
+
+def test_public_kernels_refuse_mismatched_arrays_instead_of_reading_past_them():
+    # The compiled loops do not bounds-check: each public function checks its inputs.
+    from swarm_relnav.laser.associate import associate
+    from swarm_relnav.laser.background import BackgroundModel
+    from swarm_relnav.laser.centre import centroid_centre, model_centre
+    from swarm_relnav.laser.segment import candidate_groups, segment
+
+    r = np.full(100, 5.0)
+    bg = BackgroundModel(100, learn_scans=1)
+    assert bg.foreground(r, 0.0, np.full(100, 0.1)) is None          # learns
+    with pytest.raises(InputError, match="shape"):
+        bg.foreground(np.full(130, 5.0), 0.0, np.full(130, 0.1))
+    with pytest.raises(InputError, match="one length"):
+        segment(r, np.ones(100, bool), 0.01, np.full(40, 0.03), 0.17, 1)
+    with pytest.raises(InputError, match="one length"):
+        centroid_centre(r[:5], np.zeros(4), np.full(5, 0.03), 1e-3, 0.1, 0.1)
+    with pytest.raises(InputError, match="one length"):
+        model_centre(r[:5], np.zeros(5), np.full(6, 0.03), 1e-3, np.eye(3),
+                     np.array([0.3, 0.3, 0.1]), 0.0, 0.03, 0.1)
+    with pytest.raises(InputError, match="associate"):
+        associate(np.zeros((2, 3)), np.zeros((1, 3, 3)), np.zeros((1, 3)), np.zeros((1, 3, 3)),
+                  11.34, 4.0)
+    with pytest.raises(InputError, match="0..R-1"):
+        candidate_groups(r, np.array([5, 100]), np.zeros((2, 100)), np.full(100, 0.03), 0.01,
+                         0.17, 1, 4, 1.0, 0.25, 0.5, 2)
+    with pytest.raises(InputError, match="ambiguity_chi2"):
+        DetectorConfig(ambiguity_chi2=-1.0)
+
+
+def test_non_finite_uav_state_matches_nothing_and_the_others_still_do():
+    from swarm_relnav.laser.associate import associate
+
+    det = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
+    cov = np.tile(np.eye(3) * 0.01, (2, 1, 1))
+    uav = np.array([[np.nan, 0.0, 0.0], [10.1, 0.0, 0.0]])
+    assert associate(det, cov, uav, cov, 11.34, 4.0) == [-1, 1]
+
+
+def test_warm_up_with_the_ground_above_the_origin(caplog):
+    from swarm_relnav.laser.warmup import warm_up
+
+    with caplog.at_level("WARNING"):
+        warm_up(GEOM, DetectorConfig(ground_d_m=-2.0))
+        warm_up(GEOM, DetectorConfig(ground_d_m=5.0))
+    assert "not detected" not in caplog.text

@@ -16,6 +16,7 @@ import math
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
 __all__ = ["UNKNOWN", "associate"]
@@ -57,7 +58,8 @@ def _mahalanobis2(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarra
             w0 = nu[0] / l00                                  # w = L⁻¹ ν, d² = |w|²
             w1 = (nu[1] - l10 * w0) / l11
             w2 = (nu[2] - l20 * w0 - l21 * w1) / l22
-            d2[k, j] = w0 * w0 + w1 * w1 + w2 * w2
+            d = w0 * w0 + w1 * w1 + w2 * w2
+            d2[k, j] = d if d == d else np.inf            # NaN (non-finite input): no match
     return d2
 
 
@@ -100,11 +102,16 @@ def associate(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarray,
     ambiguity_chi2 : float
         Minimum d² lead of the chosen UAV over any other in the gate.
     """
-    n_det, n_uav = len(det_p_n), len(uav_p_n)
+    dp, dc, up, uc = (np.asarray(a, dtype=float) for a in (det_p_n, det_cov_n, uav_p_n,
+                                                           uav_cov_n))
+    n_det, n_uav = len(dp), len(up)
+    if (dp.shape != (n_det, 3) or dc.shape != (n_det, 3, 3) or up.shape != (n_uav, 3)
+            or uc.shape != (n_uav, 3, 3)):
+        raise InputError(f"associate: need (D, 3), (D, 3, 3), (U, 3), (U, 3, 3), got "
+                         f"{dp.shape}, {dc.shape}, {up.shape}, {uc.shape}")
     if n_det == 0 or n_uav == 0:
         return [-1] * n_det
-    d2 = _mahalanobis2(np.asarray(det_p_n, dtype=float), np.asarray(det_cov_n, dtype=float),
-                       np.asarray(uav_p_n, dtype=float), np.asarray(uav_cov_n, dtype=float))
+    d2 = _mahalanobis2(dp, dc, up, uc)
     best = int(np.argmin(d2))
     if not d2.flat[best] <= gate_chi2:
         return [-1] * n_det                       # nothing in the gate

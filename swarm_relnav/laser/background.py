@@ -124,6 +124,12 @@ class BackgroundModel:
         ``sigma_margin_m`` (R,) is k·σ_r per ray. Returns None while the bin is
         still learning.
         """
+        ranges_m = np.asarray(ranges_m, dtype=float)
+        sigma_margin_m = np.asarray(sigma_margin_m, dtype=float)
+        if ranges_m.shape != (self.n_rays,) or sigma_margin_m.shape != (self.n_rays,):
+            raise InputError(f"BackgroundModel.foreground: ranges_m and sigma_margin_m must "
+                             f"have shape ({self.n_rays},), got {ranges_m.shape} and "
+                             f"{sigma_margin_m.shape}")
         key = self.bin_of(phi_s_rad)
         b = self._bins.get(key)
         if b is None:
@@ -140,7 +146,5 @@ class BackgroundModel:
         near_bins = [self._bins.get((key + k) % self.n_bins) for k in (-1, 1)]
         refs = [nb.range_m if nb is not None and nb.range_m is not None else b.range_m
                 for nb in near_bins]
-        return _classify_and_follow(np.asarray(ranges_m, dtype=float), b.range_m, refs[0],
-                                    refs[1], self.margin_m,
-                                    np.asarray(sigma_margin_m, dtype=float), self.alpha,
-                                    b.farther, self.learn_scans)
+        return _classify_and_follow(ranges_m, b.range_m, refs[0], refs[1], self.margin_m,
+                                    sigma_margin_m, self.alpha, b.farther, self.learn_scans)

@@ -37,18 +37,18 @@ HIT, SHORT, MAX, RAND = 0, 1, 2, 3
 
 
 @kernel
-def _draw(true_m: np.ndarray, u_m: np.ndarray, noise: np.ndarray, cum_hit: float,
+def _draw(true_m: np.ndarray, uniform: np.ndarray, noise: np.ndarray, cum_hit: float,
           cum_short: float, cum_max: float, sigma_near_m: float, sigma_far_m: float,
           sigma_switch_m: float, lambda_short_per_m: float,
           range_max_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """One reading per ray from two uniforms ``u_m`` (2, R) and a standard normal ``noise`` (R,).
+    """One reading per ray from uniforms ``uniform`` (2, R) and standard normals ``noise`` (R,).
 
-    ``u_m[0]`` picks the component; ``u_m[1]`` places a short or random reading.
+    ``uniform[0]`` picks the component; ``uniform[1]`` places a short or random reading.
     """
     out = np.empty(true_m.size)
     comp = np.empty(true_m.size, dtype=np.int8)
     for i in range(true_m.size):
-        r, u = true_m[i], u_m[0, i]
+        r, u = true_m[i], uniform[0, i]
         if u < cum_hit:
             comp[i] = HIT
             out[i] = r + (sigma_near_m if r <= sigma_switch_m else sigma_far_m) * noise[i]
@@ -56,13 +56,13 @@ def _draw(true_m: np.ndarray, u_m: np.ndarray, noise: np.ndarray, cum_hit: float
             # Inverse CDF of the exponential truncated to [0, r*] (Thrun Eq. 6.7).
             comp[i] = SHORT
             tail = 1.0 - math.exp(-lambda_short_per_m * r)
-            out[i] = -math.log1p(-u_m[1, i] * tail) / lambda_short_per_m
+            out[i] = -math.log1p(-uniform[1, i] * tail) / lambda_short_per_m
         elif u < cum_max:
             comp[i] = MAX
             out[i] = math.nan
         else:
             comp[i] = RAND
-            out[i] = u_m[1, i] * range_max_m
+            out[i] = uniform[1, i] * range_max_m
     return out, comp
 
 

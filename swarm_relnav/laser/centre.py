@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
-from .crosssection import _EDGE_I, _EDGE_J, _plane_cut_kernel
-from .targets import _CORNER_SIGNS
+from .crosssection import box_cut
 
 __all__ = ["CentreEstimate", "centroid_centre", "model_centre", "support_half_m"]
 
@@ -125,23 +125,6 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, poly: np.ndarray,
     return True, tx, ty
 
 
-@kernel
-def _model_fit(ranges_m: np.ndarray, theta_rad: np.ndarray, C_sb: np.ndarray,
-               half_m: np.ndarray, d_m: float, rounds: int) -> tuple[bool, float, float]:
-    """`_fit_cut` of the cut through the box ``C_sb``, ``half_m`` offset by ``d_m`` along z_s."""
-    corners = np.empty((8, 3))
-    for c in range(8):
-        for a in range(3):
-            corners[c, a] = (C_sb[a, 0] * _CORNER_SIGNS[c, 0] * half_m[0]
-                             + C_sb[a, 1] * _CORNER_SIGNS[c, 1] * half_m[1]
-                             + C_sb[a, 2] * _CORNER_SIGNS[c, 2] * half_m[2])
-        corners[c, 2] += d_m
-    poly = _plane_cut_kernel(corners, _EDGE_I, _EDGE_J)
-    if poly.shape[0] < 3:
-        return False, 0.0, 0.0
-    return _fit_cut(ranges_m, theta_rad, poly, rounds)
-
-
 def _embed(t: tuple[float, float], cov2: tuple[float, float, float], n: int, spread_m: float,
            across_m: float, method: str) -> CentreEstimate:
     """Centre in s and its covariance: the point terms ``cov2`` / n², the spread, across."""
@@ -149,6 +132,16 @@ def _embed(t: tuple[float, float], cov2: tuple[float, float, float], n: int, spr
     var = spread_m**2
     cov = np.array([[xx + var, xy, 0.0], [xy, yy + var, 0.0], [0.0, 0.0, across_m**2]])
     return CentreEstimate(np.array([t[0], t[1], 0.0]), cov, method)
+
+
+def _hits(ranges_m, theta_rad, sigma_r_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three per-hit arrays as float64, one length >= 1, or `InputError`."""
+    r, th, sr = np.asarray(ranges_m, float), np.asarray(theta_rad, float), np.asarray(
+        sigma_r_m, float)
+    if r.ndim != 1 or r.size == 0 or th.shape != r.shape or sr.shape != r.shape:
+        raise InputError(f"centre: ranges_m, theta_rad and sigma_r_m must be 1-D of one "
+                         f"length >= 1, got {r.shape}, {th.shape}, {sr.shape}")
+    return r, th, sr
 
 
 def centroid_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
@@ -167,6 +160,7 @@ def centroid_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.n
     across_m : float
         σ of the true centre across the plane (along z_s).
     """
+    ranges_m, theta_rad, sigma_r_m = _hits(ranges_m, theta_rad, sigma_r_m)
     return _embed(_mean_point(ranges_m, theta_rad),
                   _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad), ranges_m.size,
                   spread_m, across_m, "centroid")
@@ -199,10 +193,13 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
     rounds : int
         Fixed-point rounds.
     """
+    ranges_m, theta_rad, sigma_r_m = _hits(ranges_m, theta_rad, sigma_r_m)
     reach = support_half_m(C_sb, half_m)
     d = min(max(float(d_m), -0.9 * reach), 0.9 * reach)
-    ok, tx, ty = _model_fit(ranges_m, theta_rad, np.asarray(C_sb, dtype=float),
-                            np.asarray(half_m, dtype=float), d, rounds)
+    poly = box_cut(C_sb, half_m, d)
+    if poly is None:
+        return None
+    ok, tx, ty = _fit_cut(ranges_m, theta_rad, poly, rounds)
     if not ok:
         return None
     return _embed((tx, ty), _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad),

@@ -21,9 +21,9 @@ import numpy as np
 from swarm_relnav.jit import kernel
 
 from .geometry import ScanGeometry
-from .targets import Cuboid
+from .targets import _CORNER_SIGNS, Cuboid
 
-__all__ = ["CrossSection", "cross_section", "cross_section_ranges", "plane_cut"]
+__all__ = ["CrossSection", "box_cut", "cross_section", "cross_section_ranges", "plane_cut"]
 
 _EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8)
           if bin(i ^ j).count("1") == 1]  # corner indices differing in one sign
@@ -81,6 +81,31 @@ def _plane_cut_kernel(corners_s: np.ndarray, edge_i: np.ndarray,
         nxt = ring[(k + 1) % n]
         keep[k] = math.hypot(nxt[0] - ring[k, 0], nxt[1] - ring[k, 1]) > 1e-12
     return ring[keep]
+
+
+@kernel
+def _box_cut_kernel(C_sb: np.ndarray, half_m: np.ndarray, d_m: float, signs: np.ndarray,
+                    edge_i: np.ndarray, edge_j: np.ndarray) -> np.ndarray:
+    """`_plane_cut_kernel` of the box ``C_sb``, ``half_m`` centred ``d_m`` along z_s."""
+    corners = np.empty((8, 3))
+    for c in range(8):
+        for a in range(3):
+            corners[c, a] = (C_sb[a, 0] * signs[c, 0] * half_m[0]
+                             + C_sb[a, 1] * signs[c, 1] * half_m[1]
+                             + C_sb[a, 2] * signs[c, 2] * half_m[2])
+        corners[c, 2] += d_m
+    return _plane_cut_kernel(corners, edge_i, edge_j)
+
+
+def box_cut(C_sb: np.ndarray, half_m: np.ndarray, d_m: float) -> np.ndarray | None:
+    """Polygon (V, 2) where the plane z_s = 0 cuts a box centred at ``(0, 0, d_m)`` in s.
+
+    ``C_sb`` (3, 3) rotates the box's body frame into s, ``half_m`` (3,) its half
+    edges (m). None if the plane misses the box.
+    """
+    pts = _box_cut_kernel(np.asarray(C_sb, dtype=float), np.asarray(half_m, dtype=float),
+                          float(d_m), _CORNER_SIGNS, _EDGE_I, _EDGE_J)
+    return pts if len(pts) >= 3 else None
 
 
 def plane_cut(corners_s: np.ndarray) -> np.ndarray | None:

@@ -119,6 +119,8 @@ class DetectorConfig:
                      "gate_chi2", "min_rays_fraction"):
             if not getattr(self, name) > 0.0:
                 raise InputError(f"DetectorConfig.{name} must be > 0")
+        if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0):
+            raise InputError("DetectorConfig.ambiguity_chi2 and state_min_std_m must be >= 0")
         if len(self.uav_size_m) != 3 or min(self.uav_size_m) <= 0.0:
             raise InputError("DetectorConfig.uav_size_m must be 3 positive lengths")
 

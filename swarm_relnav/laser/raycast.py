@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
 __all__ = ["cast_groups"]
@@ -144,6 +145,11 @@ def cast_groups(theta1_rad: float, dtheta_rad: float, dirs_s: np.ndarray,
         Range (m) to the nearest hit at ``t > 0``; inf where nothing is hit.
         No sensor range limits are applied here.
     """
+    n_rays = dirs_s.shape[1]
+    if (len(group_bounds) < 2 or group_bounds[0] != 0 or group_bounds[-1] != n_rays
+            or any(b > a for a, b in zip(group_bounds[1:], group_bounds[:-1], strict=True))):
+        raise InputError(f"cast_groups: group_bounds must rise from 0 to {n_rays}, "
+                         f"got {group_bounds!r}")
     return _cast(float(theta1_rad), float(dtheta_rad), dirs_s,
                  np.asarray(group_bounds, dtype=np.int64), C_ns, p_s_n, box_p_n, box_C_nb,
                  box_half_m, box_radius_m, math.nan if ground_d_m is None else float(ground_d_m))

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
 __all__ = ["Segments", "candidate_groups", "min_rays", "segment"]
@@ -46,11 +47,20 @@ class Segments:
         return self.idx[self.start[k]:self.stop[k]]
 
 
+@kernel
+def _min_rays_at(range_m: float, dtheta_rad: float, smallest_edge_m: float, fraction: float,
+                 floor_rays: int) -> int:
+    """`min_rays` of one range (m)."""
+    return max(floor_rays, int(math.floor(fraction * smallest_edge_m / (range_m * dtheta_rad))))
+
+
 def min_rays(range_m: np.ndarray, dtheta_rad: float, smallest_edge_m: float,
              fraction: float, floor_rays: int) -> np.ndarray:
-    """Fewest rays a target of smallest edge ``smallest_edge_m`` must cover at ``range_m``."""
-    expected = smallest_edge_m / (np.asarray(range_m) * dtheta_rad)
-    return np.maximum(floor_rays, np.floor(fraction * expected)).astype(int)
+    """Fewest rays a target of smallest edge ``smallest_edge_m`` must cover at ``range_m`` (m)."""
+    r = np.asarray(range_m, dtype=float)
+    return np.array([_min_rays_at(x, float(dtheta_rad), float(smallest_edge_m), float(fraction),
+                                  int(floor_rays)) for x in r.ravel().tolist()],
+                    dtype=int).reshape(r.shape)
 
 
 @kernel
@@ -96,9 +106,14 @@ def segment(ranges_m: np.ndarray, mask: np.ndarray, dtheta_rad: float, sigma_r_m
     max_gap_rays : int
         Missing rays tolerated inside one segment.
     """
+    ranges_m = np.asarray(ranges_m, dtype=float)
+    sigma_r_m = np.asarray(sigma_r_m, dtype=float)
+    mask = np.asarray(mask, dtype=bool)
+    if ranges_m.ndim != 1 or mask.shape != ranges_m.shape or sigma_r_m.shape != ranges_m.shape:
+        raise InputError(f"segment: ranges_m, mask and sigma_r_m must be 1-D of one length, "
+                         f"got {ranges_m.shape}, {mask.shape}, {sigma_r_m.shape}")
     idx = np.flatnonzero(mask)
-    start, stop = _breaks(np.asarray(ranges_m, dtype=float), idx, float(dtheta_rad),
-                          np.asarray(sigma_r_m, dtype=float), float(lambda_rad),
+    start, stop = _breaks(ranges_m, idx, float(dtheta_rad), sigma_r_m, float(lambda_rad),
                           int(max_gap_rays))
     return Segments(idx, start, stop)
 
@@ -113,7 +128,6 @@ def _drop(idx: np.ndarray, start: np.ndarray, stop: np.ndarray, single: bool) ->
     return idx[keep]
 
 
-@kernel
 def candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
                      sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
                      max_gap_rays: int, merge_gap_rays: int, limit_m: float,
@@ -121,8 +135,47 @@ def candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
                      floor_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Groups of returns that may be a UAV: ``(idx, g_start, g_stop, n_segments)``.
 
-    Group ``k`` is ``idx[g_start[k]:g_stop[k]]`` (ray indices). From the
-    returns ``idx`` (foreground, in scan order):
+    Parameters
+    ----------
+    ranges_m, sigma_r_m : ndarray, shape (R,)
+        Range and range σ of every ray (m).
+    idx : ndarray of int, shape (M,)
+        Increasing ray indices of the foreground returns.
+    cos_sin : ndarray, shape (2, R)
+        Ray directions in s.
+    dtheta_rad, lambda_rad, max_gap_rays : as in `segment`.
+    merge_gap_rays : largest gap (rays) across which two pieces of one UAV are joined.
+    limit_m : largest extent of a UAV's hits (m): the cuboid's diagonal with slack.
+    smallest_edge_m, fraction, floor_rays : as in `min_rays`.
+
+    Returns
+    -------
+    The returns kept ``idx`` (M',), and per group ``k`` the slice
+    ``idx[g_start[k]:g_stop[k]]`` of its rays; ``n_segments`` counts the
+    segments of step 2. The steps run in one compiled pass, `_candidate_groups`.
+    """
+    ranges_m = np.asarray(ranges_m, dtype=float)
+    sigma_r_m = np.asarray(sigma_r_m, dtype=float)
+    idx = np.asarray(idx, dtype=np.int64)
+    n = ranges_m.shape[0] if ranges_m.ndim == 1 else -1
+    # Shapes and index bounds keep the compiled pass inside its arrays (it does not check).
+    if (n < 0 or sigma_r_m.shape != (n,) or np.shape(cos_sin) != (2, n) or idx.ndim != 1
+            or (idx.size and not 0 <= int(idx.min()) <= int(idx.max()) < n)):
+        raise InputError("candidate_groups: ranges_m and sigma_r_m (R,), cos_sin (2, R) and "
+                         "ray indices idx in 0..R-1 needed")
+    return _candidate_groups(ranges_m, idx, cos_sin, sigma_r_m, float(dtheta_rad),
+                             float(lambda_rad), int(max_gap_rays), int(merge_gap_rays),
+                             float(limit_m), float(smallest_edge_m), float(fraction),
+                             int(floor_rays))
+
+
+@kernel
+def _candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
+                      sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
+                      max_gap_rays: int, merge_gap_rays: int, limit_m: float,
+                      smallest_edge_m: float, fraction: float,
+                      floor_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """`candidate_groups`. From the returns ``idx`` (foreground, in scan order):
 
     1. a return with no other within ``merge_gap_rays + 1`` rays is noise: it
        can neither be part of a segment of two nor be joined to one (only
@@ -170,7 +223,7 @@ def candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
         k += 1
         count = b - a
         mean_r = ranges_m[idx[a:b]].sum() / count
-        need = max(floor_rays, math.floor(fraction * smallest_edge_m / (mean_r * dtheta_rad)))
+        need = _min_rays_at(mean_r, dtheta_rad, smallest_edge_m, fraction, floor_rays)
         extent = math.hypot(x[b - 1] - x[a], y[b - 1] - y[a])
         if count >= need and extent <= limit_m + 3.0 * sigma_r_m[idx[a]]:
             g_start[n_groups] = a

@@ -45,8 +45,11 @@ def _box_arrays(target_lists: list[Sequence[Cuboid]]) -> tuple[np.ndarray, ...]:
         raise InputError("simulate_sweep: the number of targets changed within one sweep") from None
     packed = packed.reshape(len(target_lists), k, 16)
     g = len(target_lists)
-    return (packed[..., :3], packed[..., 3:12].reshape(g, k, 3, 3), packed[0, :, 12:15],
-            packed[0, :, 15])
+    # Contiguous copies: the compiled caster is specialised on array layout, and one
+    # layout for every call keeps it to one compiled variant (`laser.warmup`).
+    return tuple(np.ascontiguousarray(a) for a in (
+        packed[..., :3], packed[..., 3:12].reshape(g, k, 3, 3), packed[0, :, 12:15],
+        packed[0, :, 15]))
 
 
 def _finish(true_m: np.ndarray, geom: ScanGeometry, beam: BeamModel | None,

@@ -17,7 +17,6 @@ import time
 
 import numpy as np
 
-from swarm_relnav.errors import RelnavError
 from swarm_relnav.fix import ObserverPose
 from swarm_relnav.rotation import dcm_to_quat, euler_to_dcm
 from swarm_relnav.wire import NavState
@@ -38,16 +37,20 @@ def warm_up(geometry: ScanGeometry, config: DetectorConfig | None = None,
             mount: TurretMount | None = None) -> None:
     """Run every kernel of simulation and detection once for ``geometry`` and ``config``.
 
-    Raises `RelnavError` if the synthetic UAV is not detected (the chain is broken).
+    A configuration under which the synthetic UAV is not detected is logged, not raised:
+    what the warm-up did not reach compiles on first use.
     """
     t0 = time.perf_counter()
     config = config or DetectorConfig()
     mount = mount or TurretMount()
     det = LaserDetector(geometry, config, mount, src="warmup")
-    pose = ObserverPose(np.zeros(3), np.eye(3), 0.0, cov_pos_n=np.full(3, 1e-4),
-                        cov_att_n=np.full(3, 1e-6), sigma_phi_rad=1e-3)
+    # The rover stands on the configured ground (or on D = 0) with its scanner 1 m above it.
+    ground_d_m = 0.0 if config.ground_d_m is None else float(config.ground_d_m)
+    _, p_s_b = mount.scanner_pose(np.zeros(3), np.eye(3), 0.0)
+    pose = ObserverPose(np.array([0.0, 0.0, ground_d_m - 1.0 - float(p_s_b[2])]), np.eye(3),
+                        0.0, cov_pos_n=np.full(3, 1e-4), cov_att_n=np.full(3, 1e-6),
+                        sigma_phi_rad=1e-3)
     C_ns, p_s_n = pose.scanner_pose(mount)
-    ground_d_m = float(p_s_n[2]) + 1.0 if config.ground_d_m is None else config.ground_d_m
     # A UAV in the plane, 6 m out along the middle ray.
     uav = Cuboid(p_s_n + C_ns @ (6.0 * geometry.dirs_s[geometry.n_rays // 2]),
                  euler_to_dcm(0.05, -0.05, 0.3))
@@ -63,9 +66,11 @@ def warm_up(geometry: ScanGeometry, config: DetectorConfig | None = None,
         scan = simulate_sweep(geometry, 0.025 * k, lambda t: (C_ns, p_s_n),
                               lambda t: [uav, rover], ground_d_m, beam, rng, n_groups=2)
         fixes = det.process(scan, pose, [state], [rover])
-    if not fixes:
-        raise RelnavError("laser warm-up: the synthetic UAV was not detected")
     took_s = time.perf_counter() - t0
+    if not fixes:
+        # Not fatal: the kernels the detection stage missed compile on their first use.
+        log.warning("laser warm-up: the synthetic UAV was not detected with this "
+                    "configuration; some kernels will compile during the first detections")
     if took_s > 5.0:
-        log.warning("laser kernels ready in %.0f s (compiled: the first run on a machine, or "
-                 "after a code change; later runs load them from the cache)", took_s)
+        log.warning("laser kernels ready in %.0f s (compiled: the first run on a machine or "
+                    "after a code change; later runs load them from the cache)", took_s)
