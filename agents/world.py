@@ -230,6 +230,7 @@ class World:
 
         Linear interpolation; the error is below a dt^2/8 = 3e-6 m for the
         accelerations flown here. For cheap visibility tests, not for ray casting.
+        The mapping and its arrays are shared by every caller at ``t``: read only.
         """
         if self._fast_t == t:
             return self._fast_p
