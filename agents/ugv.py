@@ -255,7 +255,6 @@ class UgvAgent(Agent):
         # Two sub-sweeps: each ray within 6 ms of its pose instant (3 cm at 5 m/s).
         n_groups = 2 if near else 1
         offsets = self._group_offsets(n_groups)
-        times = t0 + np.asarray(offsets)
         uav_boxes = w.uav_boxes_sweep(t0, offsets, near)
         if self._static:
             poses = [true_pose] * n_groups
@@ -265,14 +264,10 @@ class UgvAgent(Agent):
             poses = [mount.scanner_pose(p_g[g], C_g[g], phi) for g in range(n_groups)]
             rest = [w.clutter + boxes for boxes in w.ugv_boxes_sweep(t0, offsets, self.id)]
 
-        index = {float(t): g for g, t in enumerate(times)}
-
-        def group(t: float) -> int:
-            g = index.get(float(t))
-            return g if g is not None else int(np.argmin(np.abs(times - t)))
-
-        scan = simulate_sweep(self.geometry, t0, lambda t: poses[group(t)],
-                              lambda t: uav_boxes[group(t)] + rest[group(t)],
+        # simulate_sweep asks for the instants t0 + offset of `sweep_groups`, computed alike.
+        group = {t0 + dt: g for g, dt in enumerate(offsets)}
+        scan = simulate_sweep(self.geometry, t0, lambda t: poses[group[t]],
+                              lambda t: uav_boxes[group[t]] + rest[group[t]],
                               w.scenario.ground_d_m, self.beam, self.rng, phi_s_rad=phi,
                               n_groups=n_groups)
         return scan, pose

@@ -34,6 +34,12 @@ _ROVER_SIZE_M = np.array([1.0, 0.7, 0.5])
 _ROVER_DZ_M = -0.05          # the rover box's centre above its body origin (m, down)
 
 
+def _sweep_index(t0: float) -> int | None:
+    """The scan number of a sweep starting at ``t0`` on the scan grid, None off the grid."""
+    k = round(t0 / SWEEP_GRID_S)
+    return k if abs(k * SWEEP_GRID_S - t0) <= 1e-9 else None
+
+
 def imu_spec_of(spec: UavSpec) -> ImuSpec:
     if spec.imu_model == "perfect":
         return ImuSpec.perfect(spec.imu_rate_hz)
@@ -174,8 +180,8 @@ class World:
         rover with the same sweep layout. A ``t0`` off the grid is evaluated directly.
         """
         traj = self._traj[agent_id]
-        k = round(t0 / SWEEP_GRID_S)
-        if abs(k * SWEEP_GRID_S - t0) > 1e-9:
+        k = _sweep_index(t0)
+        if k is None:
             times = t0 + np.asarray(offsets_s)
             return traj.p_n(times), traj.C_nb(times)
         chunk = k // _SWEEP_CHUNK
@@ -200,7 +206,7 @@ class World:
         if box is None:
             p, C = self.sweep_truth(agent_id, t0, offsets_s)
             box = Cuboid(p[g] + np.array([0.0, 0.0, dz_m]), C[g], size_m)
-            if abs(round(t0 / SWEEP_GRID_S) * SWEEP_GRID_S - t0) <= 1e-9:
+            if _sweep_index(t0) is not None:
                 self._sweep_boxes[key] = box      # dropped with its chunk
         return box
 
@@ -217,12 +223,10 @@ class World:
         for gid, traj in self.ugv_traj.items():
             if gid == exclude:
                 continue
+            still = self.ugv_boxes(t0, only=gid)[0] if isinstance(traj, Stationary) else None
             for g in range(len(offsets_s)):
-                if isinstance(traj, Stationary):
-                    out[g].append(self.ugv_boxes(t0, only=gid)[0])
-                else:
-                    out[g].append(self._sweep_box(gid, t0, offsets_s, g, _ROVER_SIZE_M,
-                                                  _ROVER_DZ_M))
+                out[g].append(still if still is not None else self._sweep_box(
+                    gid, t0, offsets_s, g, _ROVER_SIZE_M, _ROVER_DZ_M))
         return out
 
     def uav_p_n_fast(self, t: float) -> dict[str, np.ndarray]:
