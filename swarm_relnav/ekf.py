@@ -36,6 +36,28 @@ estimate is injected into the nominal state and the error reset to zero,
 with the reset Jacobian ``G = I + [phi x] / 2`` on the attitude block
 (Sola 2017, "Quaternion kinematics for the error-state Kalman filter",
 section 7.2, for a globally defined attitude error).
+
+Levelling to second order. At rest the accelerometers measure
+``f_b = -g u_b + b_a`` (``u_b``: the down axis of n in b), so stationary
+updates can only fit the bias to the sphere ``|m_b - b_a| = g`` around the
+mean output ``m_b``: a horizontal bias looks like a tilt (Groves section 5.6).
+The filter holds the sphere's tangent at the levelled estimate,
+``u_b . d_ba = 0``; on the sphere a bias change ``d`` from there obeys::
+
+    u_b . d = -|d_perp|^2 / (2 g) + O(|d|^4 / g^3),    d_perp = d - (u_b . d) u_b
+
+With the ADIS16488's 16 mg turn-on bias (per axis) the curvature term is
+0.26 mg on average and over 1 mg in 2 % of turn-ons (|b_h| > 45 mg), which a
+linear filter carries into the air as a confidently wrong vertical bias. Two
+terms of a truncated second-order filter (Gelb 1974, *Applied Optimal
+Estimation*, ch. 6) handle it, switched by ``EkfConfig.second_order_levelling``:
+
+* variance: after each zero-velocity update the down-axis variance of the
+  bias is kept at least ``Var(g |phi_h|^2 / 2) = (g^2 / 2) tr(P_hh^2)``,
+  ``P_hh`` the horizontal attitude block (``phi_h`` ~ horizontal bias / g);
+* mean: after each other update the bias estimate is kept on the sphere of
+  the last stationary update: the curvature term of its horizontal change
+  since then is added along that update's ``u_b``.
 """
 
 from __future__ import annotations
@@ -82,6 +104,7 @@ class EkfConfig:
     reset_min_rejects : and at least this many consecutive rejections.
     reset_vel_std_m_s : lower bound of the velocity standard deviation after a reset.
     zupt_sigma_m_s : noise of a zero-velocity update.
+    second_order_levelling : the levelling terms of the module docstring (off: first order only).
     """
 
     gate_sigma: float = 5.0
@@ -91,6 +114,7 @@ class EkfConfig:
     reset_min_rejects: int = 3
     reset_vel_std_m_s: float = 1.0
     zupt_sigma_m_s: float = 0.02
+    second_order_levelling: bool = True
 
     def __post_init__(self) -> None:
         for name in ("gate_sigma", "history_s", "reset_after_s", "reset_vel_std_m_s",
@@ -147,13 +171,27 @@ def error_state_F(C_nb: np.ndarray, f_n: np.ndarray, w_ie_n: np.ndarray,
     return F
 
 
+class _Level:
+    """The accelerometer bias sphere of the last stationary update (module docstring).
+
+    ``ba_b``: the bias estimate then, m/s^2; ``down_b``: the down axis of n in b
+    then (unit); ``applied_m_s2``: the curvature term added along it since.
+    """
+
+    __slots__ = ("ba_b", "down_b", "applied_m_s2")
+
+    def __init__(self, ba_b: np.ndarray, down_b: np.ndarray, applied_m_s2: float) -> None:
+        self.ba_b, self.down_b, self.applied_m_s2 = ba_b, down_b, applied_m_s2
+
+
 class _Record:
     """One IMU step of the history: the state right after propagating to ``t``."""
 
-    __slots__ = ("t", "nom", "ba", "bg", "P", "w", "f", "meas")
+    __slots__ = ("t", "nom", "ba", "bg", "P", "w", "f", "level", "meas")
 
-    def __init__(self, t, nom, ba, bg, P, w, f):
+    def __init__(self, t, nom, ba, bg, P, w, f, level):
         self.t, self.nom, self.ba, self.bg, self.P, self.w, self.f = t, nom, ba, bg, P, w, f
+        self.level: _Level | None = level
         self.meas: list = []  # [(t, seq, kind, data)], sorted
 
 
@@ -204,6 +242,7 @@ class InsEkf:
         w_ie = self.origin.earth_rate_n()
         self._w_ie_n = tuple(w_ie.tolist())
         self._gate3 = gate_threshold(self.config.gate_sigma, 3)
+        self._g_m_s2 = float(np.linalg.norm(self._gravity[0]))
         # Constant blocks of F; the attitude-dependent ones are written into Phi per step.
         self._F = error_state_F(np.zeros((3, 3)), np.zeros(3), w_ie,
                                 self.origin.gravity_model().G_nn)
@@ -284,7 +323,8 @@ class InsEkf:
         self._t = t
         self._t_imu = t
         self._last: tuple | None = None
-        self._hist: deque[_Record] = deque([_Record(t, nom, ba, bg, self._P, None, None)])
+        self._level: _Level | None = None
+        self._hist: deque[_Record] = deque([_Record(t, nom, ba, bg, self._P, None, None, None)])
         self._hist_t: deque[float] = deque([t])
         self._meas_seq = 0
         self._rejects: dict[str, _RejectTracker] = {}
@@ -318,7 +358,7 @@ class InsEkf:
         s[1] += w[1]
         s[2] += w[2]
         self._zaru_n += 1
-        rec = _Record(t, self._nom, self._ba, self._bg, self._P, w, f)
+        rec = _Record(t, self._nom, self._ba, self._bg, self._P, w, f, self._level)
         hist, hist_t = self._hist, self._hist_t
         hist.append(rec)
         hist_t.append(t)
@@ -553,6 +593,7 @@ class InsEkf:
         rec.meas.sort(key=lambda m: (m[0], m[1]))
         # Replay from record i: restore, re-apply its measurements, re-propagate the rest.
         self._nom, self._ba, self._bg, self._P = rec.nom, rec.ba, rec.bg, rec.P
+        self._level = rec.level
         self._t = self._t_imu = rec.t
         result = None
         for m in rec.meas:
@@ -564,6 +605,7 @@ class InsEkf:
             self._last = (hist[j - 1].w, hist[j - 1].f) if hist[j - 1].w is not None else None
             self._step(rj.t, rj.w, rj.f)
             rj.nom, rj.ba, rj.bg, rj.P = self._nom, self._ba, self._bg, self._P
+            rj.level = self._level
             for m in rj.meas:
                 self._apply(m)
         self._last = (hist[-1].w, hist[-1].f) if hist[-1].w is not None else None
@@ -594,7 +636,39 @@ class InsEkf:
             return None
         if corr.accepted:
             self._inject(corr.dx, corr.P)
+            if self.config.second_order_levelling:
+                if kind == "pos":
+                    self._stay_on_level_sphere()
+                else:
+                    self._level_to_second_order(kind == "zupt")
         return corr
+
+    def _level_to_second_order(self, floor_variance: bool) -> None:
+        """After a stationary update: the bias sphere's variance floor and a new anchor."""
+        C_nb = _quat_dcm_tuple(self._nom[6:10])
+        down_b = C_nb[2].copy()
+        if floor_variance:
+            P_hh = self._P[PHI_ID.start:PHI_ID.start + 2, PHI_ID.start:PHI_ID.start + 2]
+            g = self._g_m_s2
+            floor = 0.5 * g * g * float(np.sum(P_hh * P_hh.T))   # (g^2/2) tr(P_hh^2)
+            var = float(down_b @ self._P[BA_ID, BA_ID] @ down_b)
+            if var < floor:
+                P = self._P.copy()
+                P[BA_ID, BA_ID] += (floor - var) * np.outer(down_b, down_b)
+                self._P = P
+        self._level = _Level(np.array(self._ba), down_b, 0.0)
+
+    def _stay_on_level_sphere(self) -> None:
+        """After an aiding update: the curvature term of the bias change since levelling."""
+        lv = self._level
+        if lv is None:
+            return
+        d = np.array(self._ba) - lv.ba_b
+        d_perp = d - float(d @ lv.down_b) * lv.down_b
+        curvature = -float(d_perp @ d_perp) / (2.0 * self._g_m_s2)
+        ba = np.array(self._ba) + (curvature - lv.applied_m_s2) * lv.down_b
+        self._ba = tuple(ba.tolist())
+        self._level = _Level(lv.ba_b, lv.down_b, curvature)
 
     def _inject(self, dx: np.ndarray, P: np.ndarray) -> None:
         """Closed-loop correction and error reset."""

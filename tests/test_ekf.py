@@ -21,7 +21,7 @@ from swarm_relnav.imu import ImuSpec, measured_imu
 from swarm_relnav.ins import gravity_tuples, strapdown_step
 from swarm_relnav.kalman import van_loan
 from swarm_relnav.rotation import dcm_to_quat, quat_mul, quat_to_dcm, rotvec_to_quat
-from swarm_relnav.sim.trajectory import CircleClimb, Stationary, log_so3
+from swarm_relnav.sim.trajectory import CircleClimb, Stationary, log_so3, paper_flight
 
 ORIGIN = Origin(52.27, 10.53, 80.0)
 
@@ -151,6 +151,34 @@ def test_delayed_fixes_give_the_same_estimate_as_on_time_fixes():
     _fly(a, traj, 10.0, fixes, seed=9)
     _fly(b, traj, 10.0, fixes, seed=9, deliver=late)
     assert np.linalg.norm(a.p_n - b.p_n) < 1e-3
+    np.testing.assert_allclose(a.P, b.P, atol=1e-9)
+
+
+def test_delayed_fixes_after_levelling_replay_the_second_order_terms_exactly():
+    # The bias sphere of the last stationary update is part of the replayed history.
+    traj = paper_flight(t_takeoff_s=2.0, climb_s=3.0, spin_s=4.0, flight_s=20.0)
+    rng = np.random.default_rng(8)
+    fixes = {k: [(k / 200, traj.p_n(k / 200) + rng.normal(0, 0.05, 3))]
+             for k in range(420, 1560, 10)}
+    late = {}   # 0.15 s late; every fifth one overtaken by the next
+    for k, v in fixes.items():
+        late.setdefault(k + (45 if k % 50 == 0 else 30), []).extend(v)
+    out = []
+    for deliver in (None, late):
+        ekf = _ekf()
+        _start(ekf, traj, att=0.03)
+        samples = list(measured_imu(traj, ORIGIN, ekf.imu, 0.0, 8.0, np.random.default_rng(2)))
+        for k, smp in enumerate(samples):
+            ekf.propagate(smp.t, smp.w_ib_b, smp.f_b)
+            if smp.t < 2.0 and k % 20 == 19:
+                ekf.fuse_stationary(smp.t)
+            for t, z in (deliver or fixes).get(k, []):
+                ekf.fuse_position(t, z, np.eye(3) * 0.05**2)
+        out.append(ekf)
+    a, b = out
+    assert a.fused_count == b.fused_count > 100
+    np.testing.assert_allclose(a.accel_bias_m_s2, b.accel_bias_m_s2, atol=1e-9)
+    assert np.linalg.norm(a.p_n - b.p_n) < 1e-6
     np.testing.assert_allclose(a.P, b.P, atol=1e-9)
 
 

@@ -5,11 +5,11 @@ import pytest
 from scipy.stats import chi2
 
 from swarm_relnav.earth import Origin
-from swarm_relnav.ekf import InsEkf
+from swarm_relnav.ekf import EkfConfig, InsEkf
 from swarm_relnav.imu import ImuErrorModel, ImuSpec, ideal_imu_batch
 from swarm_relnav.ins import Strapdown
 from swarm_relnav.rotation import dcm_to_quat, quat_mul, rotvec_to_quat
-from swarm_relnav.sim.trajectory import CircleClimb
+from swarm_relnav.sim.trajectory import CircleClimb, paper_flight
 
 pytestmark = pytest.mark.slow
 
@@ -107,3 +107,50 @@ def test_filter_reacquires_after_a_60_s_coast():
         print(f"seed {seed}: coast error {epochs[epochs[:, 0] < 100.0][-1, 1]:.1f} m, "
               f"after {len(after)} fixes {tail[-1, 1]:.3f} m, resets {ekf.reset_count}")
         assert tail[:, 1].max() < 1.0
+
+
+def _levelled_then_spun(second_order: bool):
+    """Ground alignment with a large horizontal turn-on bias, lift-off, a yaw turn under fixes.
+
+    Returns the down-axis bias error (m/s^2), its standard deviation, and the
+    curvature term ``|b_h|^2 / (2 g)`` of the bias drawn.
+    """
+    traj = paper_flight(t_takeoff_s=10.0, climb_s=3.0, spin_s=4.0, flight_s=30.0)
+    t = np.arange(1, 18 * 200 + 1) / 200.0
+    w, f = ideal_imu_batch(traj, ORIGIN, t)
+    model = ImuErrorModel(SPEC, np.random.default_rng(5))
+    model.accel_turn_on_m_s2 = np.array([0.035, -0.030, 0.005]) * 9.80665  # a 2.9-sigma |b_h|
+    wm, fm = model.corrupt_batch(t, w, f)
+    ekf = InsEkf(SPEC, ORIGIN, EkfConfig(second_order_levelling=second_order))
+    ekf.initialize(0.0, traj.p_n(0.0), [0, 0, 0], dcm_to_quat(traj.C_nb(0.0)), pos_std_m=0.05,
+                   vel_std_m_s=0.05, att_std_rad=[0.035, 0.035, 0.01])
+    rng = np.random.default_rng(6)
+    for k in range(t.size):
+        ekf.propagate(t[k], wm[k], fm[k])
+        if t[k] < 10.0:
+            if k % 20 == 19:
+                ekf.fuse_stationary(t[k])
+        elif k % 5 == 4:   # 40 Hz position fixes while it climbs and turns
+            ekf.fuse_position(t[k], traj.p_n(t[k]) + rng.normal(0, 0.05, 3), np.eye(3) * 0.05**2)
+    down_b = ekf.C_nb[2]
+    b = model.accel_bias_m_s2
+    err = float(down_b @ (ekf.accel_bias_m_s2 - b))
+    sd = float(np.sqrt(down_b @ ekf.P[9:12, 9:12] @ down_b))
+    g = np.linalg.norm(ORIGIN.gravity_model().g0_n)
+    return err, sd, float(b[:2] @ b[:2]) / (2 * g)
+
+
+def test_levelling_to_second_order_keeps_the_vertical_bias_honest():
+    # First order, the filter carries the curvature term of levelling into the air as a
+    # vertical bias error of several of its own sigmas (the fixes of the climb and turn
+    # see part of it); second order removes it once the turn has separated the
+    # horizontal bias from the tilt. Measured: 1.06 mg curvature; first order +0.53 mg
+    # (4.9 sigma), second order -0.09 mg (0.8 sigma).
+    err1, sd1, curvature = _levelled_then_spun(second_order=False)
+    err2, sd2, _ = _levelled_then_spun(second_order=True)
+    print(f"\ncurvature {curvature * 1e3 / 9.80665:.2f} mg; down-axis bias error "
+          f"first order {err1 * 1e3 / 9.80665:+.2f} mg ({abs(err1) / sd1:.1f} sigma), "
+          f"second order {err2 * 1e3 / 9.80665:+.2f} mg ({abs(err2) / sd2:.1f} sigma)")
+    assert curvature > 0.9e-3 * 9.80665
+    assert abs(err1) > 0.3 * curvature and abs(err1) > 3 * sd1
+    assert abs(err2) < 0.25 * curvature and abs(err2) < 2 * sd2

@@ -52,8 +52,10 @@ def test_sim_command_user_errors_are_one_line(tmp_path, capsys):
 def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
     """DESIGN.md section 6: 3D RMS <= 0.5 m, max <= 1.5 m, NEES in95 >= 0.85 (10 seeds).
 
-    Measured: 9 of 10 seeds meet all three; seed 1 does not (RMS 0.91 m, max 3.0 m:
-    its first plane crossings after the in-plane flight are gated and a reset recovers).
+    Measured: RMS 0.08-0.18 m, max 0.19-0.65 m, NEES in95 0.96-1.00. Before the
+    filter levelled to second order (`swarm_relnav.ekf`), seed 1 failed (RMS 0.92 m,
+    max 3.0 m, NEES 0.40): its large horizontal turn-on bias (47 mg) left a 1 mg
+    vertical bias error after the yaw turn that the filter believed known to 0.08 mg.
     """
     rows = []
     for seed in range(1, 11):
@@ -64,9 +66,7 @@ def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
         assert u["ins_only_pos_err_final_m"] > 20.0          # pure INS drifts tens of metres
         assert u["pos_err_final_m"] < 1.0
         assert doc["ugvs"]["ugv1"]["false_detections"] == 0
-    ok = [r <= 0.5 and m <= 1.5 and n >= 0.85 for r, m, n in rows]
-    assert sum(ok) >= 9
-    assert sorted(r for r, _, _ in rows)[5] <= 0.5
+    assert all(r <= 0.5 and m <= 1.5 and n >= 0.85 for r, m, n in rows), rows
 
 
 @pytest.mark.slow
