@@ -158,7 +158,11 @@ def _flight_paths(u: np.ndarray, uav: str, scenario: str, fixes: np.ndarray,
 
 
 def _mode_strip(ax, runs, modes: list[str], fusion: np.ndarray | None, fixes: np.ndarray) -> None:
-    """Aiding mode as coloured spans with their names, fix times as ticks (fused / rejected)."""
+    """Aiding mode as coloured spans with their names, fix times as ticks.
+
+    Fused fixes below, rejected or dropped ones above in red, fixes of a standby
+    source (only monitored) above in grey.
+    """
     t_end = runs[-1][1] if runs else 0.0
     for a, b, m in runs:
         ax.axvspan(a, b, color=_mode_colour(m, modes), alpha=0.45, lw=0)
@@ -166,11 +170,17 @@ def _mode_strip(ax, runs, modes: list[str], fusion: np.ndarray | None, fixes: np
             ax.text(0.5 * (a + b), 0.5, m, ha="center", va="center", fontsize="small")
     if fusion is not None and len(fusion):
         acc = fusion["accepted"] == 1
+        reasons = np.array([str(r) for r in fusion["reason"].tolist()])
+        standby = ~acc & np.char.startswith(reasons, "standby")
+        rej = ~acc & ~standby
         if np.any(acc):
             ax.vlines(fusion["t_s"][acc], 0.0, 0.25, color="black", lw=1.2, label="fix fused")
-        if not np.all(acc):
-            ax.vlines(fusion["t_s"][~acc], 0.75, 1.0, color="tab:red", lw=1.5,
-                      label="fix rejected")
+        if np.any(standby):
+            ax.vlines(fusion["t_s"][standby], 0.75, 1.0, color="tab:gray", lw=1.2,
+                      label="fix monitored (standby)")
+        if np.any(rej):
+            ax.vlines(fusion["t_s"][rej], 0.75, 1.0, color="tab:red", lw=1.5,
+                      label="fix rejected or dropped")
     elif len(fixes):
         ax.vlines(fixes["t_s"], 0.0, 0.25, color="black", lw=1.2, label="fix published")
     ax.set_ylim(0, 1)
