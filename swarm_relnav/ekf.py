@@ -48,16 +48,26 @@ The filter holds the sphere's tangent at the levelled estimate,
 
 With the ADIS16488's 16 mg turn-on bias (per axis) the curvature term is
 0.26 mg on average and over 1 mg in 2 % of turn-ons (|b_h| > 45 mg), which a
-linear filter carries into the air as a confidently wrong vertical bias. Two
-terms of a truncated second-order filter (Gelb 1974, *Applied Optimal
-Estimation*, ch. 6) handle it, switched by ``EkfConfig.second_order_levelling``:
+linear filter carries into the air as a confidently wrong vertical bias.
+Two terms handle it, switched by ``EkfConfig.second_order_levelling``: a
+variance floor of the kind a second-order filter adds (Gelb 1974, *Applied
+Optimal Estimation*, ch. 6), and keeping the estimate on the constraint
+surface by projection (Simon 2010, "Kalman filtering with state constraints",
+IET Control Theory Appl. 4(8), section on nonlinear constraints):
 
 * variance: after each zero-velocity update the down-axis variance of the
-  bias is kept at least ``Var(g |phi_h|^2 / 2) = (g^2 / 2) tr(P_hh^2)``,
-  ``P_hh`` the horizontal attitude block (``phi_h`` ~ horizontal bias / g);
-* mean: after each other update the bias estimate is kept on the sphere of
-  the last stationary update: the curvature term of its horizontal change
-  since then is added along that update's ``u_b``.
+  bias is kept at least the mean square of the curvature term,
+  ``E[(g |phi_h|^2 / 2)^2] = (g^2 / 2) tr(P_hh^2) + (g^2 / 4) (tr P_hh)^2``,
+  ``P_hh`` the horizontal attitude block (``phi_h`` ~ horizontal bias / g;
+  the mean square, not the variance, as the filter's mean leaves the term's
+  mean out), and that update becomes the anchor: its bias estimate and ``u_b``;
+* mean: after each accepted position update the bias estimate is kept on the
+  anchor's sphere: ``-|d_perp|^2 / (2 g)`` is added along the anchor's
+  ``u_b``, ``d`` the bias estimate minus the anchor's (in b). It is the
+  curvature of the horizontal bias change that flight (a yaw turn) reveals;
+  on the ground, where position fixes hardly move the horizontal bias, it
+  stays near zero. The anchor stays until the next stationary period:
+  in-run bias drift (0.1 mg) moves the term by under 0.01 mg.
 """
 
 from __future__ import annotations
@@ -637,29 +647,28 @@ class InsEkf:
         if corr.accepted:
             self._inject(corr.dx, corr.P)
             if self.config.second_order_levelling:
-                if kind == "pos":
+                if kind == "zupt":
+                    self._level_to_second_order()
+                elif kind == "pos":
                     self._stay_on_level_sphere()
-                else:
-                    self._level_to_second_order(kind == "zupt")
         return corr
 
-    def _level_to_second_order(self, floor_variance: bool) -> None:
-        """After a stationary update: the bias sphere's variance floor and a new anchor."""
-        C_nb = _quat_dcm_tuple(self._nom[6:10])
-        down_b = C_nb[2].copy()
-        if floor_variance:
-            P_hh = self._P[PHI_ID.start:PHI_ID.start + 2, PHI_ID.start:PHI_ID.start + 2]
-            g = self._g_m_s2
-            floor = 0.5 * g * g * float(np.sum(P_hh * P_hh.T))   # (g^2/2) tr(P_hh^2)
-            var = float(down_b @ self._P[BA_ID, BA_ID] @ down_b)
-            if var < floor:
-                P = self._P.copy()
-                P[BA_ID, BA_ID] += (floor - var) * np.outer(down_b, down_b)
-                self._P = P
+    def _level_to_second_order(self) -> None:
+        """After a zero-velocity update: the bias sphere's variance floor and a new anchor."""
+        down_b = _quat_dcm_tuple(self._nom[6:10])[2]      # row 2 of C_nb: n's down axis in b
+        P_hh = self._P[PHI_ID.start:PHI_ID.start + 2, PHI_ID.start:PHI_ID.start + 2]
+        g = self._g_m_s2
+        tr = P_hh[0, 0] + P_hh[1, 1]
+        floor = 0.5 * g * g * float(np.sum(P_hh * P_hh.T)) + 0.25 * g * g * tr * tr  # E[(.)^2]
+        var = float(down_b @ self._P[BA_ID, BA_ID] @ down_b)
+        if var < floor:
+            P = self._P.copy()      # history records share the array
+            P[BA_ID, BA_ID] += (floor - var) * np.outer(down_b, down_b)
+            self._P = P
         self._level = _Level(np.array(self._ba), down_b, 0.0)
 
     def _stay_on_level_sphere(self) -> None:
-        """After an aiding update: the curvature term of the bias change since levelling."""
+        """After a position update: the curvature term of the bias change since levelling."""
         lv = self._level
         if lv is None:
             return

@@ -311,6 +311,34 @@ def test_zero_velocity_and_rate_updates_level_and_find_the_gyro_bias():
     assert ekf.pos_std_m.max() < 0.1
 
 
+@pytest.mark.parametrize("second_order", [False, True])
+def test_levelling_keeps_the_down_axis_bias_variance_above_the_curvature_term(second_order):
+    # E[(g |phi_h|^2 / 2)^2] = (g^2 / 2) tr(P_hh^2) + (g^2 / 4) (tr P_hh)^2: with 16 mg of
+    # horizontal bias uncertainty the levelled tilt stays uncertain to ~12 mrad: 0.22 mg.
+    spec = ImuSpec.adis16488()
+    traj = Stationary((0.0, 0.0, -0.3), yaw_rad=0.4)
+    ekf = _ekf(spec, second_order_levelling=second_order)
+    ekf.initialize(0.0, traj.p_n(0.0), [0, 0, 0], dcm_to_quat(traj.C_nb(0.0)),
+                   pos_std_m=0.05, vel_std_m_s=0.05, att_std_rad=[0.02, 0.02, 0.05])
+    samples = list(measured_imu(traj, ORIGIN, spec, 0.0, 10.0, np.random.default_rng(1)))
+    for k, smp in enumerate(samples):
+        ekf.propagate(smp.t, smp.w_ib_b, smp.f_b)
+        if k % 20 == 19:
+            ekf.fuse_stationary(smp.t)
+    P = ekf.P
+    g = np.linalg.norm(ORIGIN.gravity_model().g0_n)
+    P_hh = P[PHI_ID, PHI_ID][:2, :2]
+    floor = 0.5 * g * g * np.trace(P_hh @ P_hh) + 0.25 * g * g * np.trace(P_hh) ** 2
+    down_b = ekf.C_nb[2]
+    var = down_b @ P[BA_ID, BA_ID] @ down_b
+    assert np.sqrt(floor) > 0.2e-3 * g
+    if second_order:
+        assert var >= floor * (1 - 1e-9)
+    else:
+        assert var < 0.5 * floor      # first order the stationary updates beat the curvature
+    assert np.all(np.linalg.eigvalsh(P) > -1e-15)
+
+
 def test_check_position_tests_without_changing_the_state():
     traj = CircleClimb()
     ekf = _ekf()

@@ -5,7 +5,7 @@ import pytest
 from scipy.stats import chi2
 
 from swarm_relnav.earth import Origin
-from swarm_relnav.ekf import EkfConfig, InsEkf
+from swarm_relnav.ekf import BA_ID, EkfConfig, InsEkf
 from swarm_relnav.imu import ImuErrorModel, ImuSpec, ideal_imu_batch
 from swarm_relnav.ins import Strapdown
 from swarm_relnav.rotation import dcm_to_quat, quat_mul, rotvec_to_quat
@@ -112,7 +112,7 @@ def test_filter_reacquires_after_a_60_s_coast():
 def _levelled_then_spun(second_order: bool):
     """Ground alignment with a large horizontal turn-on bias, lift-off, a yaw turn under fixes.
 
-    Returns the down-axis bias error (m/s^2), its standard deviation, and the
+    Returns the down-axis bias error (true minus estimated, m/s^2), its standard deviation, and the
     curvature term ``|b_h|^2 / (2 g)`` of the bias drawn.
     """
     traj = paper_flight(t_takeoff_s=10.0, climb_s=3.0, spin_s=4.0, flight_s=30.0)
@@ -134,8 +134,8 @@ def _levelled_then_spun(second_order: bool):
             ekf.fuse_position(t[k], traj.p_n(t[k]) + rng.normal(0, 0.05, 3), np.eye(3) * 0.05**2)
     down_b = ekf.C_nb[2]
     b = model.accel_bias_m_s2
-    err = float(down_b @ (ekf.accel_bias_m_s2 - b))
-    sd = float(np.sqrt(down_b @ ekf.P[9:12, 9:12] @ down_b))
+    err = float(down_b @ (b - ekf.accel_bias_m_s2))      # true minus estimated
+    sd = float(np.sqrt(down_b @ ekf.P[BA_ID, BA_ID] @ down_b))
     g = np.linalg.norm(ORIGIN.gravity_model().g0_n)
     return err, sd, float(b[:2] @ b[:2]) / (2 * g)
 
@@ -144,8 +144,8 @@ def test_levelling_to_second_order_keeps_the_vertical_bias_honest():
     # First order, the filter carries the curvature term of levelling into the air as a
     # vertical bias error of several of its own sigmas (the fixes of the climb and turn
     # see part of it); second order removes it once the turn has separated the
-    # horizontal bias from the tilt. Measured: 1.06 mg curvature; first order +0.53 mg
-    # (4.9 sigma), second order -0.09 mg (0.8 sigma).
+    # horizontal bias from the tilt. Measured: 1.06 mg curvature; first order -0.53 mg
+    # (4.9 sigma), second order +0.11 mg (0.9 sigma).
     err1, sd1, curvature = _levelled_then_spun(second_order=False)
     err2, sd2, _ = _levelled_then_spun(second_order=True)
     print(f"\ncurvature {curvature * 1e3 / 9.80665:.2f} mg; down-axis bias error "

@@ -52,7 +52,7 @@ def test_sim_command_user_errors_are_one_line(tmp_path, capsys):
 def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
     """DESIGN.md section 6: 3D RMS <= 0.5 m, max <= 1.5 m, NEES in95 >= 0.85 (10 seeds).
 
-    Measured: RMS 0.08-0.18 m, max 0.19-0.65 m, NEES in95 0.96-1.00. Before the
+    Measured: RMS 0.08-0.18 m, max 0.19-0.65 m, NEES in95 0.94-1.00. Before the
     filter levelled to second order (`swarm_relnav.ekf`), seed 1 failed (RMS 0.92 m,
     max 3.0 m, NEES 0.40): its large horizontal turn-on bias (47 mg) left a 1 mg
     vertical bias error after the yaw turn that the filter believed known to 0.08 mg.
