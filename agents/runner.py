@@ -14,7 +14,11 @@ Sessions. Agent i listens on ``tcp/127.0.0.1:PORT_i`` (a free port) and
 connects to every earlier agent's endpoint: a full mesh of peers on
 loopback, multicast scouting off. Before the first step each session
 exchanges probe samples with every other until all have arrived (links up,
-subscriptions declared).
+subscriptions declared). The buses batch their puts and pull their
+subscriptions (`RelnavBus` ``batch``, ``pull``): each phase's messages go out
+together, and they are decoded on this thread when the barrier collects them,
+so Zenoh's threads never wait for the GIL. The bus latency
+(``bus.latency_*``) therefore runs from a put to the barrier's collection.
 """
 
 from __future__ import annotations
@@ -100,7 +104,8 @@ class SwarmRunner:
         for i in range(n):
             conf = zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{ports[i]}"],
                                 connect=[f"tcp/127.0.0.1:{p}" for p in ports[:i]])
-            self.buses.append(RelnavBus.open(conf, self.sc.swarm, clock=time.perf_counter))
+            self.buses.append(RelnavBus.open(conf, self.sc.swarm, clock=time.perf_counter,
+                                             batch=True, pull=True))
 
     def _make_agents(self) -> None:
         sc, w, seed = self.sc, self.world, self.seed

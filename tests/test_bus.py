@@ -278,6 +278,36 @@ def test_full_queue_drops_oldest_and_counts(peers):
     assert sub.dropped == 7 and b.counters().queue_dropped == 7
 
 
+def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
+    port = free_tcp_port()
+    a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{port}"]), batch=True)
+    b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{port}"],
+                                    listen=[f"tcp/127.0.0.1:{free_tcp_port()}"]), pull=True)
+    samples = []
+    raw = b.session.declare_subscriber("relnav/**", samples.append)
+    try:
+        sub = b.subscribe(state_key("uav1"), maxlen=3)
+        wait_matched(a.session, state_key("uav1"))
+        a.publish_state(make_state(seq=0))
+        rec = sub.get(timeout=5)
+        assert rec is not None and (rec.msg.seq, rec.seq_status) == (0, "first")
+        assert sub.get(timeout=0.01) is None
+        for seq in range(1, 6):
+            a.publish_state(make_state(seq=seq))
+        wait_for(lambda: len(samples) == 6)
+        time.sleep(0.2)
+        assert sub.delivered == 1                     # decoded only when drained
+        assert not any(s.express for s in samples)
+        # The ring channel kept the newest three; the two it dropped are a gap.
+        assert [(r.msg.seq, r.seq_status, r.lost) for r in sub.drain()] == [
+            (3, "gap", 2), (4, "ok", 0), (5, "ok", 0)]
+        assert b.counters().dropped == 2
+    finally:
+        raw.undeclare()
+        b.close()
+        a.close()
+
+
 def test_late_subscriber_starts_clean(peers):
     a, b = peers
     for seq in range(5):

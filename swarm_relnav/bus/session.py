@@ -17,7 +17,10 @@ scan      BACKGROUND          DROP        no       bulky (2 kB), optional loggin
                                                    dropped under load, batching is welcome
 ========  ==================  ==========  =======  ===========================================
 
-``express`` sends the message at once instead of batching it with others.
+``express`` sends the message at once instead of batching it with others. A bus
+opened with ``batch=True`` batches every type: for a process that publishes a
+burst and then waits for all of it (the swarm simulator's delivery barrier),
+where sending each message at once costs time and gains nothing.
 """
 
 from __future__ import annotations
@@ -132,10 +135,16 @@ class RelnavBus:
     clock : receive-time source for `Received.t_rx` and `AliveEvent.t_rx`, s
         (pass the agent's swarm clock to measure latency against a message's ``t``).
     owns_session : close ``session`` in `close`.
+    batch : publish every type with Zenoh's express off (see the module docstring).
+    pull : make every `subscribe` a pull subscription (`Subscription`): decoded
+        when drained, no Python on Zenoh's threads.
     """
 
     def __init__(self, session: zenoh.Session, swarm: str = SWARM, *,
-                 clock: Callable[[], float] = time.time, owns_session: bool = False) -> None:
+                 clock: Callable[[], float] = time.time, owns_session: bool = False,
+                 batch: bool = False, pull: bool = False) -> None:
+        self._batch = batch
+        self._pull = pull
         self._prefix = swarm_keyexpr(swarm)[:-2]  # "relnav/SWARM/", validated
         self.session = session
         self.swarm = swarm
@@ -152,13 +161,14 @@ class RelnavBus:
 
     @classmethod
     def open(cls, config: zenoh.Config, swarm: str = SWARM, *,
-             clock: Callable[[], float] = time.time) -> RelnavBus:
+             clock: Callable[[], float] = time.time, batch: bool = False,
+             pull: bool = False) -> RelnavBus:
         """Open a session from ``config`` (see `zenoh_config`) and own it."""
         try:
             session = zenoh.open(config)
         except zenoh.ZError as exc:
             raise BusError(f"cannot open Zenoh session: {exc}") from None
-        return cls(session, swarm, clock=clock, owns_session=True)
+        return cls(session, swarm, clock=clock, owns_session=True, batch=batch, pull=pull)
 
     def __enter__(self) -> RelnavBus:
         return self
@@ -182,7 +192,8 @@ class RelnavBus:
             if pub is None:
                 pub = self.session.declare_publisher(
                     key, encoding=self._encoding, priority=qos.priority,
-                    congestion_control=qos.congestion_control, express=qos.express)
+                    congestion_control=qos.congestion_control,
+                    express=qos.express and not self._batch)
                 self._publishers[key] = pub
             return pub
 
@@ -219,7 +230,7 @@ class RelnavBus:
         kind or target is reported as a `KeyMismatchError` record.
         """
         sub = Subscription(self.session, keyexprs, maxlen=maxlen, expected=expected,
-                           clock=self.clock, check_keys=check_keys)
+                           clock=self.clock, check_keys=check_keys, pull=self._pull)
         with self._lock:
             self._subscriptions.append(sub)
         return sub

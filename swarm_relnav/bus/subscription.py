@@ -1,8 +1,17 @@
-"""Typed subscriptions: decode in the callback, track sequence numbers, queue the result."""
+"""Typed subscriptions: decode, track sequence numbers, queue the result.
+
+By default a sample is decoded in Zenoh's callback, on Zenoh's thread, so it
+is ready the moment it arrives. A ``pull`` subscription leaves the samples in
+a Zenoh ring channel and decodes them when the consumer drains: no Python
+runs on Zenoh's threads, so a process that hosts many sessions and collects
+its samples in batches (the swarm simulator) does not pass the GIL back and
+forth once per sample.
+"""
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -31,6 +40,7 @@ class KeyMismatchError(DecodeError):
 
 
 _PUT = zenoh.SampleKind.PUT
+_PULL_POLL_S = 0.001
 _TYPE_TOPIC = {RelativeFix: "fix", NavState: "state", Scan: "scan", Health: "health"}
 
 
@@ -168,11 +178,19 @@ class Subscription:
     Use `get`/`drain` from the consumer thread. Counters: ``delivered`` (decoded
     and queued), ``decode_errors``, ``dropped`` (queue overflow) and the
     `SeqTracker` fields ``lost``, ``duplicates``, ``out_of_order``, ``restarts``.
+
+    With ``pull`` the samples wait undecoded in one Zenoh ring channel of
+    ``maxlen`` per key expression and are decoded by `get`/`drain` (``t_rx``
+    is then the time they were drained). The ring channel also drops the
+    oldest when full, but that drop is not in ``dropped``: it shows as a
+    sequence gap (``lost``) once a later sample of the same sender and key
+    arrives.
     """
 
     def __init__(self, session: zenoh.Session, keyexprs: Sequence[str], *,
                  maxlen: int = 1024, expected: type | None = None,
-                 clock: Callable[[], float], check_keys: bool = True) -> None:
+                 clock: Callable[[], float], check_keys: bool = True,
+                 pull: bool = False) -> None:
         self._expected = expected
         self._clock = clock
         self._check_keys = check_keys
@@ -183,15 +201,18 @@ class Subscription:
         self.decode_errors = 0
         self.keyexprs = tuple(keyexprs)
         self._subs: list[zenoh.Subscriber] = []
+        self._pull = pull
         try:
             for k in self.keyexprs:
-                self._subs.append(session.declare_subscriber(k, self._on_sample))
+                handler = zenoh.handlers.RingChannel(maxlen) if pull else self._on_sample
+                self._subs.append(session.declare_subscriber(k, handler))
         except zenoh.ZError as exc:
             self.close()
             raise KeySpaceError(f"keyexpr: cannot subscribe to {k!r}: {exc}") from None
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        # Runs on a Zenoh thread: decode, bookkeeping, enqueue; never call Zenoh here.
+        # Runs on a Zenoh thread (or, pulled, the consumer's): decode, bookkeeping,
+        # enqueue; never call Zenoh here.
         if sample.kind != _PUT:
             return
         key = str(sample.key_expr)
@@ -214,12 +235,31 @@ class Subscription:
     def dropped(self) -> int:
         return self.queue.dropped
 
+    def _take_pulled(self) -> None:
+        """Decode what waits in the ring channels into the queue (pull mode)."""
+        for sub in self._subs:
+            while (sample := sub.try_recv()) is not None:
+                self._on_sample(sample)
+
     def get(self, timeout: float | None = None) -> Received | None:
-        """Next sample, waiting at most ``timeout`` s; None on timeout."""
-        return self.queue.get(timeout)
+        """Next sample, waiting at most ``timeout`` s; None on timeout.
+
+        A pull subscription looks at its channels every millisecond while it waits.
+        """
+        if not self._pull:
+            return self.queue.get(timeout)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            self._take_pulled()
+            item = self.queue.get(0)
+            if item is not None or (deadline is not None and time.monotonic() >= deadline):
+                return item
+            time.sleep(_PULL_POLL_S)
 
     def drain(self) -> list[Received]:
         """Every queued sample, oldest first, without waiting."""
+        if self._pull:
+            self._take_pulled()
         return self.queue.drain()
 
     def close(self) -> None:
