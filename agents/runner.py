@@ -104,6 +104,9 @@ class SwarmRunner:
         for i in range(n):
             conf = zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{ports[i]}"],
                                 connect=[f"tcp/127.0.0.1:{p}" for p in ports[:i]])
+            # No scouting wait in zenoh.open (by default up to 0.5 s per session): the
+            # handshake below waits until every link is up.
+            conf.insert_json5("scouting/delay", "0")
             self.buses.append(RelnavBus.open(conf, self.sc.swarm, clock=time.perf_counter,
                                              batch=True, pull=True))
 
