@@ -46,14 +46,30 @@ def test_radio_failure_switches_to_laser_and_back_and_laser_is_what_saves_it(tmp
     print(json.dumps({"switch_to_laser_s": t_laser, "back_to_radio_s": t_back,
                       "rms_after_failure_m": rms_fail, "radio_only_rms_m": drift_rms,
                       "radio_only_max_m": drift}))
-    # The silent radio is detectable when its fixes go stale (0.5 s after the last one).
-    assert t_laser - 30.0 <= 0.5 + 1.0
+    # The silent radio is detectable when its fixes go stale (0.5 s after the last one);
+    # DESIGN section 6: switch within 1 s.
+    assert t_laser - 30.0 <= 1.0
     assert 90.0 <= t_back <= 92.5
     assert rms_fail <= 1.0
     # Issue 6 expected "past 20 m"; with 30 s of radio-calibrated biases the ADIS16488 model
     # drifts 8 m in the 60 s (seed 1): still more than 20x the error with the fallback.
     assert drift > 5.0 and drift > 20.0 * rms_fail
     assert doc["uavs"]["uav2"]["fixes_fused"]["radio"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [2, 3])
+def test_fallback_rows_hold_on_other_seeds(tmp_path, seed):
+    """DESIGN section 6: RMS after the radio failure <= 1 m, switch <= 1 s (0.5 s measured)."""
+    doc = SwarmRunner(load_scenario("leapfrog_fallback"), seed, tmp_path).run().metrics
+    timeline = doc["uavs"]["uav1"]["aiding_timeline"]
+    t_laser = next(t for t, m in timeline if m == "laser" and t >= 30.0)
+    rms_fail, max_fail = _after(read_trace(tmp_path), "uav1", 30.0, 90.0)
+    print(seed, t_laser, rms_fail, max_fail)
+    assert t_laser - 30.0 <= 1.0
+    assert any(m == "radio" and t >= 90.0 for t, m in timeline)
+    assert rms_fail <= 1.0
+    assert doc["bus"]["dropped"] == 0
 
 
 def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(tmp_path):

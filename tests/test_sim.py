@@ -23,6 +23,16 @@ def test_same_scenario_and_seed_give_identical_metrics(tmp_path):
         json.dumps(reproducible_view(b), sort_keys=True)
     c = _run(tmp_path / "c", seed=4)
     assert reproducible_view(c) != reproducible_view(a)
+    assert a["bus"]["dropped"] == 0
+
+
+def test_sixteen_sessions_give_identical_metrics(tmp_path):
+    # swarm_large: 16 sessions on one barrier, batched puts and pulled subscriptions.
+    a = _run(tmp_path / "a", name="swarm_large", duration=12.0, seed=2)
+    b = _run(tmp_path / "b", name="swarm_large", duration=12.0, seed=2)
+    assert a["bus"]["delivered"] > 5000 and a["bus"]["dropped"] == 0
+    assert json.dumps(reproducible_view(a), sort_keys=True) == \
+        json.dumps(reproducible_view(b), sort_keys=True)
 
 
 def test_sim_command_writes_metrics_trace_and_plots(tmp_path, capsys):
@@ -66,6 +76,7 @@ def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
         assert u["ins_only_pos_err_final_m"] > 20.0          # pure INS drifts tens of metres
         assert u["pos_err_final_m"] < 1.0
         assert doc["ugvs"]["ugv1"]["false_detections"] == 0
+        assert doc["bus"]["dropped"] == 0
     assert all(r <= 0.5 and m <= 1.5 and n >= 0.85 for r, m, n in rows), rows
 
 
