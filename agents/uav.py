@@ -193,9 +193,9 @@ class UavAgent(Agent):
         from swarm_relnav.mavlink import NavEstimate
 
         jumps = sum(1 for _, mode, _ in self.aiding.timeline[1:] if mode != "none")
-        est = NavEstimate.from_ekf(self.ekf, aiding=self.aiding.mode,
-                                   since_fix_s=max(0.0, self.ekf.t - self._t_last_fused))
-        return dataclasses.replace(est, reset_counter=self.ekf.reset_count + jumps)
+        return NavEstimate.from_ekf(self.ekf, aiding=self.aiding.mode,
+                                    since_fix_s=max(0.0, self.ekf.t - self._t_last_fused),
+                                    reset_counter=self.ekf.reset_count + jumps)
 
     def count_into(self, metrics) -> None:
         """Add the aiding manager's and the filter's counters to a `UavMetrics`."""

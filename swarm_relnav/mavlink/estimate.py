@@ -133,14 +133,14 @@ class NavEstimate:
 
     @classmethod
     def from_ekf(cls, ekf, t_s: float | None = None, w_ib_b=None, aiding: str = "none",
-                 since_fix_s: float = math.inf) -> NavEstimate:
+                 since_fix_s: float = math.inf, reset_counter: int | None = None) -> NavEstimate:
         """Snapshot an `InsEkf` (``p_n, v_n, q_nb, P`` 15x15, ``reset_count``).
 
         The covariance blocks are taken by the EKF's named error-state slices
         (P_ID, V_ID, PHI_ID, BG_ID; PHI_ID is the attitude error resolved in n,
         ``C_nb = exp([phi x]) C^_nb``). ``t_s`` defaults to ``ekf.t``;
         ``w_ib_b`` (rad/s) defaults to the newest gyro sample minus the EKF's
-        gyro bias estimate.
+        gyro bias estimate; ``reset_counter`` to ``ekf.reset_count``.
         """
         P = np.asarray(ekf.P, dtype=float)
         if P.shape != (15, 15):
@@ -153,7 +153,8 @@ class NavEstimate:
             t_s=ekf.t if t_s is None else t_s, p_n=ekf.p_n, v_n=ekf.v_n, q_nb=ekf.q_nb,
             w_ib_b=w_ib_b, P_pos_n=P[P_ID, P_ID], P_vel_n=P[V_ID, V_ID],
             P_att_n=P[PHI_ID, PHI_ID], P_w_b=P[BG_ID, BG_ID],
-            reset_counter=ekf.reset_count, aiding=aiding, since_fix_s=since_fix_s,
+            reset_counter=ekf.reset_count if reset_counter is None else reset_counter,
+            aiding=aiding, since_fix_s=since_fix_s,
         )
 
 
