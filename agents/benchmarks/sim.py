@@ -3,7 +3,7 @@
 Each run is a fresh ``swarm-relnav sim`` process (``--no-plots --no-trace``);
 its real-time factor comes from its metrics.json and its peak RSS from
 ``wait4``. ``sim_swarm_large_rss_ratio`` runs swarm_large for 60 s and for
-600 s simulated (about ten minutes of wall time on two cores).
+600 s simulated (about a minute and a half of wall time on two cores).
 """
 
 from __future__ import annotations
