@@ -43,20 +43,29 @@ class Inbox:
         self._pending: list[Received] = []
         self.managed = False        # True when a runner fills it
 
-    def collect(self, n: int, timeout_s: float, clock: Callable[[], float]) -> int:
-        """Move ``n`` more samples from the subscription into the batch; returns how many came."""
+    def collect(self, expected: set[tuple[str, int]], timeout_s: float,
+                clock: Callable[[], float]) -> set[tuple[str, int]]:
+        """Move samples into the batch until every ``(key, seq)`` in ``expected`` came.
+
+        Returns those still missing after ``timeout_s`` (empty when all came). A
+        sample that was missing in an earlier phase and arrives now joins this
+        batch without counting for this phase's set.
+        """
         import time
 
+        missing = set(expected)
         deadline = clock() + timeout_s
-        got = 0
-        while got < n:
-            more = self.sub.drain()
-            self._pending.extend(more)
-            got += len(more)
-            if got >= n or clock() > deadline:
-                break
-            time.sleep(0)   # yield the GIL to Zenoh's callback threads
-        return got
+        polls = 0
+        while True:
+            for r in self.sub.drain():
+                self._pending.append(r)
+                if r.msg is not None:
+                    missing.discard((r.key, r.msg.seq))
+            if not missing or clock() > deadline:
+                return missing
+            polls += 1
+            # Yield to Zenoh's threads; after a few empty polls, sleep instead of spinning.
+            time.sleep(0 if polls < 20 else 5e-5)
 
     def wait(self, timeout_s: float) -> bool:
         """Standalone: wait up to ``timeout_s`` for a sample (kept for `pull`); True if one came."""

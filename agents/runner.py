@@ -187,20 +187,20 @@ class SwarmRunner:
     def _barrier(self) -> None:
         if not self._published:
             return
-        expected: dict[int, int] = {}
+        expected: dict[int, set[tuple[str, int]]] = {}
         boxes = {id(b): b for a in self.agents for b in a.inboxes}
-        for key, _ in self._published:
+        for key, seq in self._published:
             for bid, box in boxes.items():
                 if self._matches(box, key):
-                    expected[bid] = expected.get(bid, 0) + 1
-        for bid, n in expected.items():
+                    expected.setdefault(bid, set()).add((key, seq))
+        for bid, want in expected.items():
             box = boxes[bid]
             before = len(box._pending)
-            got = box.collect(n, _BARRIER_TIMEOUT_S, time.perf_counter)
-            if got < n:
-                self.barrier_misses += n - got
-                log.warning("delivery barrier: %d of %d samples missing on %s", n - got, n,
-                            box.sub.keyexprs)
+            missing = box.collect(want, _BARRIER_TIMEOUT_S, time.perf_counter)
+            if missing:
+                self.barrier_misses += len(missing)
+                log.warning("delivery barrier: %d of %d samples missing on %s", len(missing),
+                            len(want), box.sub.keyexprs)
             for r in box._pending[before:]:
                 if r.msg is not None:
                     t_pub = self._pub_time.get((r.key, r.msg.seq))
