@@ -88,6 +88,6 @@ def test_turret_tracking_gives_steady_fixes_and_beats_the_fixed_plane(tmp_path):
         u = doc["uavs"]["uav1"]
         rate_hz = doc["ugvs"]["ugv1"]["fixes_published"] / 60.0
         print(seed, u["pos_err_rms_m"], u["pos_err_max_m"], rate_hz)
-        assert rate_hz >= 5.0
+        assert rate_hz >= 5.0 and u["fixes_fused"]["laser"] / 60.0 >= 5.0
         assert u["fixes_fused"]["laser"] >= 0.9 * doc["ugvs"]["ugv1"]["fixes_published"]
         assert u["pos_err_rms_m"] <= 0.2
