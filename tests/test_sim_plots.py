@@ -116,3 +116,37 @@ def test_laser_plane_when_the_uav_flies_along_the_plane(tmp_path):
             w.detection_points("ugv1", 10.0 + 0.025 * k, pts, [2.3, h])
     paths = make_plots(read_trace(tmp_path), tmp_path / "png", "paper_circle")
     _assert_pngs(paths, ["laser_plane_ugv1.png"])
+
+
+def test_every_axis_is_labelled_with_units_and_the_papers_curves_are_there(traces, tmp_path,
+                                                                            monkeypatch):
+    """Axes with data carry labels with units and a legend; Fig. 8's three paths, Fig. 9's band."""
+    import re
+
+    from swarm_relnav.sim import plots
+
+    figs = {}
+    real_save = plots._save
+
+    def keep(fig, path):
+        figs[path.name] = fig
+        return real_save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    make_plots(traces[0], tmp_path, "paper_circle", {"ugvs": {"ugv1": [0.0, 0.0, 0.0]}})
+    unit = re.compile(r"\(.+\)")
+    for name, fig in figs.items():
+        for ax in fig.axes:
+            if not (ax.lines or ax.collections or ax.patches) or ax.get_label() == "<colorbar>":
+                continue
+            # x: its own label with a unit, or that of the axis it shares x with (stacked panels)
+            xs = [ax, *ax.get_shared_x_axes().get_siblings(ax)]
+            assert any(unit.search(a.get_xlabel()) for a in xs), (name, ax.get_title())
+            assert ax.get_ylabel(), (name, ax.get_title())
+            if ax.get_ylabel() not in ("aiding", "aiding mode / fix kind"):   # categorical
+                assert unit.search(ax.get_ylabel()), (name, ax.get_ylabel())
+        assert any(ax.get_legend() is not None for ax in fig.axes) or fig.legends, name
+    labels = {ln.get_label() for ax in figs["flight_paths_uav1.png"].axes for ln in ax.lines}
+    assert {"truth", "integrated"} <= labels and any("pure INS" in lb for lb in labels)
+    band = [c.get_label() for ax in figs["errors_uav1.png"].axes for c in ax.collections]
+    assert any("3σ" in lb for lb in band), band
