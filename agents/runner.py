@@ -31,7 +31,7 @@ from pathlib import Path
 
 import zenoh
 
-from swarm_relnav.bus import RelnavBus, zenoh_config
+from swarm_relnav.bus import BusError, RelnavBus, zenoh_config
 from swarm_relnav.errors import RelnavError
 from swarm_relnav.sim.metrics import LatencyStats, UavMetrics, UgvMetrics, build_metrics
 from swarm_relnav.sim.trace import TraceWriter
@@ -51,6 +51,7 @@ __all__ = ["SwarmRunner", "RunResult", "SimError"]
 log = logging.getLogger(__name__)
 
 _BARRIER_TIMEOUT_S = 5.0
+_PORT_ATTEMPTS = 5
 
 
 class SimError(RelnavError):
@@ -100,15 +101,28 @@ class SwarmRunner:
 
     # ------------------------------------------------------------ set-up
     def _open_buses(self, n: int) -> None:
-        ports = [_free_port() for _ in range(n)]
-        for i in range(n):
-            conf = zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{ports[i]}"],
-                                connect=[f"tcp/127.0.0.1:{p}" for p in ports[:i]])
-            # No scouting wait in zenoh.open (by default up to 0.5 s per session): the
-            # handshake below waits until every link is up.
-            conf.insert_json5("scouting/delay", "0")
-            self.buses.append(RelnavBus.open(conf, self.sc.swarm, clock=time.perf_counter,
-                                             batch=True, pull=True))
+        ports: list[int] = []
+        for _ in range(n):
+            # A port found free can be taken before Zenoh binds it (e.g. as the local end
+            # of an earlier session's connection): then draw another.
+            for attempt in range(_PORT_ATTEMPTS):
+                port = _free_port()
+                conf = zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{port}"],
+                                    connect=[f"tcp/127.0.0.1:{p}" for p in ports])
+                # No scouting wait in zenoh.open (by default up to 0.5 s per session): the
+                # handshake below waits until every link is up.
+                conf.insert_json5("scouting/delay", "0")
+                try:
+                    bus = RelnavBus.open(conf, self.sc.swarm, clock=time.perf_counter,
+                                         batch=True, pull=True)
+                except BusError as exc:
+                    if "in use" not in str(exc) or attempt == _PORT_ATTEMPTS - 1:
+                        raise
+                    log.info("port %d was taken before Zenoh bound it; drawing another", port)
+                    continue
+                break
+            self.buses.append(bus)
+            ports.append(port)
 
     def _make_agents(self) -> None:
         sc, w, seed = self.sc, self.world, self.seed
