@@ -157,6 +157,14 @@ def _flight_paths(u: np.ndarray, uav: str, scenario: str, fixes: np.ndarray,
     return _save(fig, out / f"flight_paths_{uav}.png")
 
 
+def _fix_classes(fusion: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Masks of the fusion trace: fused, monitored on a standby source, rejected or dropped."""
+    acc = fusion["accepted"] == 1
+    reasons = np.array([str(r) for r in fusion["reason"].tolist()])
+    standby = ~acc & np.char.startswith(reasons, "standby")
+    return acc, standby, ~acc & ~standby
+
+
 def _mode_strip(ax, runs, modes: list[str], fusion: np.ndarray | None, fixes: np.ndarray) -> None:
     """Aiding mode as coloured spans with their names, fix times as ticks.
 
@@ -169,10 +177,7 @@ def _mode_strip(ax, runs, modes: list[str], fusion: np.ndarray | None, fixes: np
         if b - a > 0.04 * max(t_end, 1e-9):
             ax.text(0.5 * (a + b), 0.5, m, ha="center", va="center", fontsize="small")
     if fusion is not None and len(fusion):
-        acc = fusion["accepted"] == 1
-        reasons = np.array([str(r) for r in fusion["reason"].tolist()])
-        standby = ~acc & np.char.startswith(reasons, "standby")
-        rej = ~acc & ~standby
+        acc, standby, rej = _fix_classes(fusion)
         if np.any(acc):
             ax.vlines(fusion["t_s"][acc], 0.0, 0.25, color="black", lw=1.2, label="fix fused")
         if np.any(standby):
@@ -364,10 +369,7 @@ def _aiding(u: np.ndarray, uav: str, scenario: str, fusion: np.ndarray | None,
         spans = [(a, b - a) for a, b, mm in runs if mm == m]
         ax.broken_barh(spans, (i - 0.3, 0.6), color=_mode_colour(m, rows), alpha=0.6)
     if fusion is not None and len(fusion):
-        acc = fusion["accepted"] == 1
-        reasons = np.array([str(r) for r in fusion["reason"].tolist()])
-        standby = np.char.startswith(reasons, "standby")
-        rej = ~acc & ~standby
+        acc, standby, rej = _fix_classes(fusion)
         y = np.array([rows.index(k) for k in fusion["kind"].tolist()], dtype=float)
         if np.any(acc):
             ax.plot(fusion["t_s"][acc], y[acc], "|", color="black", ms=14, label="fix fused")
