@@ -18,11 +18,15 @@ First-order propagation (Groves 2013, §14.2.5 style error budget):
 so ``cov_n = C_ns P_s C_ns^T + σφ² j_φ j_φ^T + [rel×] P_ψ [rel×]^T + P_pos``,
 with ``P_s`` the covariance of the centre in s (range noise, ray-angle
 quantisation and centre-estimate spread, `swarm_relnav.laser.centre`).
+
+The chain runs in two compiled kernels. They multiply with Numba's ``@`` and take
+the turret rotation ``C_lt = Rz(φs)`` from `swarm_relnav.rotation.rot_z` as an
+argument, computed once per `ObserverPose`: a kernel calls no function of another
+module (`swarm_relnav.jit`), so rotations stay plain functions in one place.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -30,8 +34,9 @@ import numpy as np
 
 from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
+from swarm_relnav.rotation import rot_z
 
-__all__ = ["FixGeometry", "ObserverPose", "MountLike", "propagate_fix"]
+__all__ = ["FixGeometry", "ObserverPose", "MountLike", "propagate_fix", "scanner_pose"]
 
 class MountLike(Protocol):
     """What the chain needs of a scanner mount (`swarm_relnav.laser.TurretMount` fits)."""
@@ -53,41 +58,32 @@ def _cov(name: str, value: object) -> np.ndarray:
     return P
 
 
-# Kernels here call only kernels of this module: Numba's cache is invalidated per file.
-@kernel
-def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` by loops: the 3x3 products inside kernels, without a BLAS call each."""
-    out = np.zeros((A.shape[0], B.shape[1]))
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            a = A[i, k]
-            for j in range(B.shape[1]):
-                out[i, j] += a * B[k, j]
-    return out
-
-
-@kernel
-def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``A @ x`` by loops (see `_mm`)."""
-    out = np.zeros(A.shape[0])
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            out[i] += A[i, k] * x[k]
-    return out
-
-
-@kernel
-def _rot_z(a: float) -> np.ndarray:
-    """Elementary rotation about z by ``a`` rad (as `swarm_relnav.rotation.rot_z`)."""
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 @kernel
 def _scanner_pose(C_nb: np.ndarray, p_b_n: np.ndarray, C_bl: np.ndarray, r_l_b: np.ndarray,
-                  C_ts: np.ndarray, phi_s_rad: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(C_ns, p_s_n)``: ``C_nb C_bl Rz(φs) C_ts`` and ``p_b_n + C_nb r_l_b``."""
-    return _mm(_mm(_mm(C_nb, C_bl), _rot_z(phi_s_rad)), C_ts), p_b_n + _mv(C_nb, r_l_b)
+                  C_lt: np.ndarray, C_ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(C_ns, p_s_n)``: ``C_nb C_bl C_lt C_ts`` and ``p_b_n + C_nb r_l_b``."""
+    return C_nb @ C_bl @ C_lt @ C_ts, p_b_n + C_nb @ r_l_b
+
+
+def scanner_pose(mount: MountLike, p_b_n: np.ndarray, C_nb: np.ndarray,
+                 C_lt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Scanner pose in n from the UGV pose: the module docstring's chain for ``x_s = 0``.
+
+    Parameters
+    ----------
+    mount : the scanner mount (``r_l_b`` m in b, ``C_bl``, ``C_ts``).
+    p_b_n : (3,) UGV body origin in n (m).
+    C_nb : (3, 3) UGV body-to-n rotation.
+    C_lt : (3, 3) turret-to-mount rotation ``Rz(φs)`` (`swarm_relnav.rotation.rot_z`).
+
+    Returns
+    -------
+    C_ns : (3, 3) ``C_nb C_bl Rz(φs) C_ts``.
+    p_s_n : (3,) ``p_b_n + C_nb r_l_b`` (m).
+    """
+    return _scanner_pose(np.asarray(C_nb, dtype=float), np.asarray(p_b_n, dtype=float),
+                         np.asarray(mount.C_bl, dtype=float), np.asarray(mount.r_l_b, dtype=float),
+                         C_lt, np.asarray(mount.C_ts, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -102,6 +98,8 @@ class ObserverPose:
     cov_pos_n : (3, 3) or (3,) position covariance in n (m²).
     cov_att_n : (3, 3) or (3,) attitude error covariance, small angles about n axes (rad²).
     sigma_phi_rad : encoder angle standard deviation (rad).
+
+    Derived: ``C_lt`` (3, 3), the turret-to-mount rotation ``Rz(φs)``.
     """
 
     p_b_n: np.ndarray
@@ -110,6 +108,7 @@ class ObserverPose:
     cov_pos_n: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
     cov_att_n: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
     sigma_phi_rad: float = 0.0
+    C_lt: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         p = np.array(self.p_b_n, dtype=float)
@@ -126,12 +125,11 @@ class ObserverPose:
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "cov_pos_n", _cov("cov_pos_n", self.cov_pos_n))
         object.__setattr__(self, "cov_att_n", _cov("cov_att_n", self.cov_att_n))
+        object.__setattr__(self, "C_lt", rot_z(float(self.phi_s_rad)))
 
     def scanner_pose(self, mount: MountLike) -> tuple[np.ndarray, np.ndarray]:
         """``(C_ns, p_s_n)`` on ``mount``: ``C_nb C_bl Rz(φs) C_ts`` and ``p_b_n + C_nb r_l_b``."""
-        return _scanner_pose(self.C_nb, self.p_b_n, np.asarray(mount.C_bl, dtype=float),
-                             np.asarray(mount.r_l_b, dtype=float),
-                             np.asarray(mount.C_ts, dtype=float), float(self.phi_s_rad))
+        return scanner_pose(mount, self.p_b_n, self.C_nb, self.C_lt)
 
 
 @dataclass(frozen=True)
@@ -147,19 +145,18 @@ class FixGeometry:
 
 @kernel
 def _chain(x_s: np.ndarray, cov_x_s: np.ndarray, C_ts: np.ndarray, C_bl: np.ndarray,
-           r_l_b: np.ndarray, C_nb: np.ndarray, phi_s_rad: float, sigma_phi_rad: float,
+           r_l_b: np.ndarray, C_nb: np.ndarray, C_lt: np.ndarray, sigma_phi_rad: float,
            cov_att_n: np.ndarray, cov_pos_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``rel_g`` (3,) and ``cov_n`` (3, 3) of the chain in the module docstring."""
-    Rz = _rot_z(phi_s_rad)
-    x_t = _mv(C_ts, x_s)
-    C_nl = _mm(C_nb, C_bl)
-    rel_g = _mv(C_nb, r_l_b) + _mv(C_nl, _mv(Rz, x_t))
-    C_ns = _mm(_mm(C_nl, Rz), C_ts)
-    j_phi = _mv(C_nl, _mv(Rz, np.array([-x_t[1], x_t[0], 0.0])))      # e_z × x_t
+    x_t = C_ts @ x_s
+    C_nl = C_nb @ C_bl
+    rel_g = C_nb @ r_l_b + C_nl @ (C_lt @ x_t)
+    C_ns = C_nl @ C_lt @ C_ts
+    j_phi = C_nl @ (C_lt @ np.array([-x_t[1], x_t[0], 0.0]))        # e_z × x_t
     S = np.array([[0.0, -rel_g[2], rel_g[1]], [rel_g[2], 0.0, -rel_g[0]],
                   [-rel_g[1], rel_g[0], 0.0]])                        # [rel_g ×]
-    cov = (_mm(_mm(C_ns, cov_x_s), C_ns.T) + sigma_phi_rad**2 * np.outer(j_phi, j_phi)
-           + _mm(_mm(S, cov_att_n), S.T) + cov_pos_n)
+    cov = (C_ns @ cov_x_s @ C_ns.T + sigma_phi_rad**2 * np.outer(j_phi, j_phi)
+           + S @ cov_att_n @ S.T + cov_pos_n)
     return rel_g, 0.5 * (cov + cov.T)
 
 
@@ -172,6 +169,6 @@ def propagate_fix(x_s: np.ndarray, cov_x_s: np.ndarray, mount: MountLike,
     rel_g, cov = _chain(np.asarray(x_s, dtype=float), np.asarray(cov_x_s, dtype=float),
                         np.asarray(mount.C_ts, dtype=float), np.asarray(mount.C_bl, dtype=float),
                         np.asarray(mount.r_l_b, dtype=float), pose.C_nb,
-                        float(pose.phi_s_rad), float(pose.sigma_phi_rad), pose.cov_att_n,
+                        pose.C_lt, float(pose.sigma_phi_rad), pose.cov_att_n,
                         pose.cov_pos_n)
     return FixGeometry(pose.p_b_n + rel_g, cov, rel_g, pose.p_b_n.copy())

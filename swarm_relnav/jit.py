@@ -8,7 +8,10 @@ work to machine code once; the compiled code is cached next to the module
 (``cache=True``), so only the first run on a machine pays for compilation.
 
 Numba invalidates a cached kernel only when its own source file changes, so a kernel
-here calls only kernels of its own module and reads no arrays of another.
+calls only kernels of its own module and reads no arrays of another. Maths that a
+kernel shares with plain code has one implementation, the plain one in its own module;
+the caller passes its result in (`swarm_relnav.fix` takes ``Rz(φs)`` from
+`swarm_relnav.rotation.rot_z`). Inside kernels, matrix products are Numba's ``@``.
 
 ``error_model="numpy"``: division follows IEEE 754 (x/0 is ±inf, 0/0 is NaN)
 as in the NumPy code these kernels replace, instead of raising.

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_relnav.errors import InputError
+from swarm_relnav.fix import scanner_pose
 from swarm_relnav.rotation import rot_z
 
 __all__ = ["TurretMount", "TurretMotion", "C_TS_VERTICAL"]
@@ -67,13 +68,9 @@ class TurretMount:
         object.__setattr__(self, "C_bl", _rotation("C_bl", self.C_bl))
         object.__setattr__(self, "C_ts", _rotation("C_ts", self.C_ts))
 
-    def C_bs(self, phi_s_rad: float) -> np.ndarray:
-        """Scanner-to-body rotation ``C_bl · Rz(φs) · C_ts`` at encoder angle φs (rad)."""
-        return self.C_bl @ rot_z(phi_s_rad) @ self.C_ts
-
     def scanner_pose(self, p_b_n: np.ndarray, C_nb: np.ndarray,
                      phi_s_rad: float) -> tuple[np.ndarray, np.ndarray]:
-        """Scanner pose in n from the UGV pose.
+        """Scanner pose in n from the UGV pose (`swarm_relnav.fix.scanner_pose` on this mount).
 
         Parameters
         ----------
@@ -87,11 +84,11 @@ class TurretMount:
         Returns
         -------
         C_ns : ndarray, shape (3, 3)
+            ``C_nb C_bl Rz(φs) C_ts``.
         p_s_n : ndarray, shape (3,)
             ``p_b_n + C_nb r_l_b`` (m).
         """
-        C_nb = np.asarray(C_nb, dtype=float)
-        return C_nb @ self.C_bs(phi_s_rad), np.asarray(p_b_n, dtype=float) + C_nb @ self.r_l_b
+        return scanner_pose(self, p_b_n, C_nb, rot_z(phi_s_rad))
 
 
 @dataclass(frozen=True)
