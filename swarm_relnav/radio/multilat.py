@@ -35,9 +35,8 @@ Gauss-Newton iteration on the nonlinear problem. If Gauss-Newton has not
 converged after ``gn_max_iter`` steps (or hits a singular normal matrix) the
 problem goes to `scipy.optimize.least_squares` (Levenberg-Marquardt, MINPACK);
 ``solver = "least_squares"`` always uses it. The fast path exists for speed
-only: one `least_squares` call costs about 0.5 ms on the project machine even
-when started at the solution, a whole fix on the fast path about 0.15 ms (see
-docs/radio.md); both minimise the same cost and agree to the tolerance.
+only (docs/radio.md gives both figures); both minimise the same cost and agree
+to the tolerance.
 Anchors in one plane (e.g. rovers on flat ground) leave the linear system one
 rank short: the start is then the in-plane solution lifted off the plane by
 the mean range excess, on the side of ``p_prior_n`` (or upwards, -D, without a
@@ -145,10 +144,9 @@ def _chi2_limit(dof: int, alpha: float) -> float:
     return float(chi2.isf(alpha, dof))
 
 
-def _inv3_sym(n00: float, n01: float, n02: float, n11: float, n12: float,
-              n22: float) -> tuple[float, float, float, float, float, float] | None:
+def _inv3_sym(N: tuple[float, ...]) -> tuple[float, ...] | None:
     """Inverse (upper triangle) of a symmetric normal matrix; None if rank-deficient."""
-    return sym3_inverse(n00, n01, n02, n11, n12, n22, _RANK_RTOL)
+    return sym3_inverse(*N, _RANK_RTOL)
 
 
 def _sym3(m: tuple[float, float, float, float, float, float]) -> np.ndarray:
@@ -156,13 +154,52 @@ def _sym3(m: tuple[float, float, float, float, float, float]) -> np.ndarray:
     return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]])
 
 
-def gdop(H: np.ndarray) -> float:
-    """GDOP, eq. (3), of the unit line-of-sight rows H (k, 3); inf if H^T H is singular."""
-    G = (H.T @ H).tolist()
-    G_inv = _inv3_sym(G[0][0], G[0][1], G[0][2], G[1][1], G[1][2], G[2][2])
+def _normal_equations(rows: list) -> tuple[tuple[float, ...], tuple[float, float, float]]:
+    """Normal equations of a linear least-squares problem in x (3,), row by row.
+
+    ``rows`` holds ``(j_x, j_y, j_z, e)`` per measurement: a row of the (k, 3)
+    Jacobian J and its residual e (weights already applied to both). Returns the
+    upper triangle ``(n00, n01, n02, n11, n12, n22)`` of ``N = J^T J`` and
+    ``g = J^T e`` (3,): the step is ``N^-1 g``. Plain floats: at k <= 10 numpy's
+    per-call overhead costs several times the arithmetic.
+    """
+    n00 = n01 = n02 = n11 = n12 = n22 = g0 = g1 = g2 = 0.0
+    for jx, jy, jz, ei in rows:
+        n00 += jx * jx
+        n01 += jx * jy
+        n02 += jx * jz
+        n11 += jy * jy
+        n12 += jy * jz
+        n22 += jz * jz
+        g0 += jx * ei
+        g1 += jy * ei
+        g2 += jz * ei
+    return (n00, n01, n02, n11, n12, n22), (g0, g1, g2)
+
+
+def _solve(N: tuple[float, ...],
+           g: tuple[float, float, float]) -> tuple[float, float, float] | None:
+    """``N^-1 g`` for the upper triangle N of a symmetric 3x3 matrix; None if rank-deficient."""
+    inv = _inv3_sym(N)
+    if inv is None:
+        return None
+    i00, i01, i02, i11, i12, i22 = inv
+    g0, g1, g2 = g
+    return (i00 * g0 + i01 * g1 + i02 * g2, i01 * g0 + i11 * g1 + i12 * g2,
+            i02 * g0 + i12 * g1 + i22 * g2)
+
+
+def _gdop(HtH: tuple[float, ...]) -> float:
+    """Eq. (3) from the upper triangle of H^T H; inf if it is singular."""
+    G_inv = _inv3_sym(HtH)
     if G_inv is None:
         return math.inf
     return math.sqrt(G_inv[0] + G_inv[3] + G_inv[5])
+
+
+def gdop(H: np.ndarray) -> float:
+    """GDOP, eq. (3), of the unit line-of-sight rows H (k, 3); inf if H^T H is singular."""
+    return _gdop(_normal_equations([(*h, 0.0) for h in np.asarray(H, dtype=float).tolist()])[0])
 
 
 def _initial_guess(a_n: np.ndarray, r_m: np.ndarray, p_prior_n: np.ndarray | None):
@@ -172,29 +209,14 @@ def _initial_guess(a_n: np.ndarray, r_m: np.ndarray, p_prior_n: np.ndarray | Non
     2 (a_i - a_0)^T x = |a_i|^2 - |a_0|^2 - r_i^2 + r_0^2, solved in the least-squares
     sense about the anchors' centroid (for conditioning).
     """
-    c_n = a_n.mean(axis=0)
+    c_n = a_n.sum(axis=0) / a_n.shape[0]
     a = a_n - c_n
     sq = (a * a).sum(axis=1)
     b = (sq[1:] - sq[0] - r_m[1:] ** 2 + r_m[0] ** 2).tolist()
-    rows = (2.0 * (a[1:] - a[0])).tolist()
-    n00 = n01 = n02 = n11 = n12 = n22 = g0 = g1 = g2 = 0.0
-    for (ax, ay, az), bi in zip(rows, b, strict=True):
-        n00 += ax * ax
-        n01 += ax * ay
-        n02 += ax * az
-        n11 += ay * ay
-        n12 += ay * az
-        n22 += az * az
-        g0 += ax * bi
-        g1 += ay * bi
-        g2 += az * bi
-    inv = _inv3_sym(n00, n01, n02, n11, n12, n22)
-    if inv is not None:
-        i00, i01, i02, i11, i12, i22 = inv
-        return np.array([i00 * g0 + i01 * g1 + i02 * g2 + c_n[0],
-                         i01 * g0 + i11 * g1 + i12 * g2 + c_n[1],
-                         i02 * g0 + i12 * g1 + i22 * g2 + c_n[2]])
     A = 2.0 * (a[1:] - a[0])
+    x = _solve(*_normal_equations([(*j, bi) for j, bi in zip(A.tolist(), b, strict=True)]))
+    if x is not None:
+        return np.array(x) + c_n
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     if s[1] <= _RANK_RTOL * s[0]:
         return None
@@ -220,31 +242,18 @@ def _gauss_newton(rows: list, x: np.ndarray, max_iter: int,
     x0, x1, x2 = x.tolist()
     tol2 = xtol_m * xtol_m
     for _ in range(max_iter):
-        n00 = n01 = n02 = n11 = n12 = n22 = g0 = g1 = g2 = 0.0
+        J = []
         for (ax, ay, az), ri, wi in rows:
             dx, dy, dz = x0 - ax, x1 - ay, x2 - az
             rho = math.sqrt(dx * dx + dy * dy + dz * dz)
             if rho == 0.0:
                 return np.array([x0, x1, x2]), False
             s = wi / rho
-            jx, jy, jz = dx * s, dy * s, dz * s
-            e = (ri - rho) * wi
-            n00 += jx * jx
-            n01 += jx * jy
-            n02 += jx * jz
-            n11 += jy * jy
-            n12 += jy * jz
-            n22 += jz * jz
-            g0 += jx * e
-            g1 += jy * e
-            g2 += jz * e
-        inv = _inv3_sym(n00, n01, n02, n11, n12, n22)
-        if inv is None:
+            J.append((dx * s, dy * s, dz * s, (ri - rho) * wi))
+        step = _solve(*_normal_equations(J))
+        if step is None:
             return np.array([x0, x1, x2]), False
-        i00, i01, i02, i11, i12, i22 = inv
-        s0 = i00 * g0 + i01 * g1 + i02 * g2
-        s1 = i01 * g0 + i11 * g1 + i12 * g2
-        s2 = i02 * g0 + i12 * g1 + i22 * g2
+        s0, s1, s2 = step
         x0, x1, x2 = x0 + s0, x1 + s1, x2 + s2
         step2 = s0 * s0 + s1 * s1 + s2 * s2
         if not math.isfinite(step2):
@@ -276,20 +285,17 @@ def _effective_vars(a: list, P: list | None, var0: float, x: np.ndarray) -> list
 def _geometry(a: list, r: list, var: list, x: np.ndarray):
     """H^T H, H^T W H (upper triangles) and the chi-square sum at x."""
     x0, x1, x2 = x.tolist()
-    h = [0.0] * 6
-    m = [0.0] * 6
+    H, HW = [], []
     c2 = 0.0
     for (ax, ay, az), ri, vi in zip(a, r, var, strict=True):
         dx, dy, dz = x0 - ax, x1 - ay, x2 - az
         rho = math.sqrt(dx * dx + dy * dy + dz * dz)
         ux, uy, uz = dx / rho, dy / rho, dz / rho
-        terms = (ux * ux, ux * uy, ux * uz, uy * uy, uy * uz, uz * uz)
-        wi = 1.0 / vi
-        for j in range(6):
-            h[j] += terms[j]
-            m[j] += terms[j] * wi
-        c2 += (rho - ri) * (rho - ri) * wi
-    return h, m, c2
+        sw = 1.0 / math.sqrt(vi)
+        H.append((ux, uy, uz, 0.0))
+        HW.append((ux * sw, uy * sw, uz * sw, 0.0))
+        c2 += (rho - ri) * (rho - ri) * (1.0 / vi)
+    return _normal_equations(H)[0], _normal_equations(HW)[0], c2
 
 
 def multilaterate(p_anchors_n: np.ndarray, ranges_m: np.ndarray, sigma_range_m: float,
@@ -327,17 +333,19 @@ def multilaterate(p_anchors_n: np.ndarray, ranges_m: np.ndarray, sigma_range_m: 
             raise InputError(f"multilaterate: cov_anchors_n must be ({K}, 3, 3), got {P_all.shape}")
     used = np.isfinite(r_all) & np.isfinite(a_all).all(axis=1)
     k = int(np.count_nonzero(used))
-    nan3 = np.full(3, np.nan)
 
-    def no_fix(reason, x=nan3, cov=None, g=math.nan, c2=math.nan):
-        return MultilatResult(False, reason, x, np.full((3, 3), np.nan) if cov is None else cov,
+    def no_fix(reason, x=None, cov=None, g=math.nan, c2=math.nan):
+        return MultilatResult(False, reason, np.full(3, np.nan) if x is None else x,
+                              np.full((3, 3), np.nan) if cov is None else cov,
                               g, c2, k - 3, k, used, 0.0)
 
     if k < cfg.min_anchors:
         return no_fix("too_few_anchors")
-    a_np, r_np = a_all[used], r_all[used]
+    all_used = k == K
+    a_np, r_np = (a_all, r_all) if all_used else (a_all[used], r_all[used])
     a, r = a_np.tolist(), r_np.tolist()
-    P = None if cov_anchors_n is None else P_all[used].reshape(k, 9).tolist()
+    P = None if cov_anchors_n is None else \
+        (P_all if all_used else P_all[used]).reshape(k, 9).tolist()
     var0 = sigma_range_m * sigma_range_m
 
     x0 = _initial_guess(a_np, r_np, None if p_prior_n is None else np.asarray(p_prior_n, float))
@@ -374,11 +382,10 @@ def multilaterate(p_anchors_n: np.ndarray, ranges_m: np.ndarray, sigma_range_m: 
     if var is None:
         return no_fix("gdop", x=x, g=math.inf)
     HtH, HtWH, c2 = _geometry(a, r, var, x)
-    G_inv = _inv3_sym(*HtH)
-    g = math.inf if G_inv is None else math.sqrt(G_inv[0] + G_inv[3] + G_inv[5])   # eq. (3)
+    g = _gdop(HtH)
     if not g <= cfg.gdop_max:
         return no_fix("gdop", x=x, g=g)
-    cov_t = _inv3_sym(*HtWH)                                                         # eq. (2)
+    cov_t = _inv3_sym(HtWH)                                                          # eq. (2)
     if cov_t is None:
         return no_fix("gdop", x=x, g=math.inf)
     cov = _sym3(cov_t)
