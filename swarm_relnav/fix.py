@@ -20,9 +20,9 @@ with ``P_s`` the covariance of the centre in s (range noise, ray-angle
 quantisation and centre-estimate spread, `swarm_relnav.laser.centre`).
 
 The chain runs in two compiled kernels. They multiply with Numba's ``@`` and take
-the turret rotation ``C_lt = Rz(φs)`` from `swarm_relnav.rotation.rot_z` as an
-argument, computed once per `ObserverPose`: a kernel calls no function of another
-module (`swarm_relnav.jit`), so rotations stay plain functions in one place.
+the turret rotation ``C_lt = Rz(φs)`` as an argument, computed once per
+`ObserverPose` by `swarm_relnav.rotation.rot_z`: a kernel calls no function of
+another module (`swarm_relnav.jit`), so ``rot_z`` keeps its one implementation there.
 """
 
 from __future__ import annotations
@@ -81,7 +81,8 @@ def scanner_pose(mount: MountLike, p_b_n: np.ndarray, C_nb: np.ndarray,
     C_ns : (3, 3) ``C_nb C_bl Rz(φs) C_ts``.
     p_s_n : (3,) ``p_b_n + C_nb r_l_b`` (m).
     """
-    return _scanner_pose(np.asarray(C_nb, dtype=float), np.asarray(p_b_n, dtype=float),
+    return _scanner_pose(np.ascontiguousarray(C_nb, dtype=float),
+                         np.ascontiguousarray(p_b_n, dtype=float),
                          np.asarray(mount.C_bl, dtype=float), np.asarray(mount.r_l_b, dtype=float),
                          C_lt, np.asarray(mount.C_ts, dtype=float))
 
@@ -125,7 +126,9 @@ class ObserverPose:
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "cov_pos_n", _cov("cov_pos_n", self.cov_pos_n))
         object.__setattr__(self, "cov_att_n", _cov("cov_att_n", self.cov_att_n))
-        object.__setattr__(self, "C_lt", rot_z(float(self.phi_s_rad)))
+        C_lt = rot_z(float(self.phi_s_rad))
+        C_lt.setflags(write=False)
+        object.__setattr__(self, "C_lt", C_lt)
 
     def scanner_pose(self, mount: MountLike) -> tuple[np.ndarray, np.ndarray]:
         """``(C_ns, p_s_n)`` on ``mount``: ``C_nb C_bl Rz(φs) C_ts`` and ``p_b_n + C_nb r_l_b``."""
