@@ -1,5 +1,6 @@
 """AidingConfig loading and the pure decision functions of swarm_relnav.aiding.policy."""
 
+import dataclasses
 import math
 
 import pytest
@@ -14,9 +15,10 @@ from swarm_relnav.aiding import (
     select_mode,
     sender_fault,
 )
+from swarm_relnav.config import Where
 from swarm_relnav.errors import ConfigError
 
-WHERE = "uav.toml [aiding]"
+WHERE = Where("uav.toml", "uav[0].aiding")
 
 
 def test_from_mapping_overrides_key_by_key_and_fills_defaults():
@@ -29,25 +31,36 @@ def test_from_mapping_overrides_key_by_key_and_fills_defaults():
     assert cfg.source("camera") == GENERIC_SOURCE and not GENERIC_SOURCE.trusted
 
 
-@pytest.mark.parametrize("table, words", [
-    ({"kind": ["radio"]}, ["uav.toml [aiding]", "'kind'"]),
-    ({"camera": {}}, ["uav.toml [aiding]", "'camera'"]),  # a table for an unlisted kind
-    ({"laser": {"stale_s": 1.0}}, ["uav.toml [aiding].laser", "'stale_s'"]),
-    ({"laser": {"max_rate_hz": -1.0}}, ["uav.toml [aiding].laser", "max_rate_hz"]),
-    ({"laser": {"trusted": "yes"}}, ["trusted"]),
-    ({"laser": {"max_rejects": 2.5}}, ["max_rejects"]),
-    ({"kinds": ["radio", "Laser"]}, ["kinds", "'Laser'"]),
-    ({"kinds": ["radio", "radio"]}, ["kinds", "twice"]),
-    ({"kinds": []}, ["kinds"]),
-    ({"kinds": ["none"]}, ["kinds", "coasting"]),
-    ({"suspect_hold_s": math.nan}, ["suspect_hold_s"]),
-    ({"max_senders": 0}, ["max_senders"]),
+def test_to_mapping_reads_back_to_the_same_config():
+    cfg = AidingConfig.from_mapping({"kinds": ["laser", "camera"], "max_senders": 4,
+                                     "camera": {"trusted": True, "stale_after_s": 0.2}}, WHERE)
+    table = cfg.to_mapping()
+    assert set(table["laser"]) == set(table["camera"]) == {
+        f.name for f in dataclasses.fields(SourceConfig)}
+    assert AidingConfig.from_mapping(table, WHERE) == cfg
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"kind": ["radio"]}, "uav[0].aiding.kind: unknown key"),
+    ({"sources": {}}, "uav[0].aiding.sources: unknown key"),
+    ({"camera": {}}, "uav[0].aiding.camera: unknown key"),  # a table for an unlisted kind
+    ({"laser": {"stale_s": 1.0}}, "uav[0].aiding.laser.stale_s: unknown key"),
+    ({"laser": {"max_rate_hz": -1.0}}, "uav[0].aiding.laser.max_rate_hz: must be"),
+    ({"laser": {"trusted": "yes"}}, "uav[0].aiding.laser.trusted: expected true or false"),
+    ({"laser": {"max_rejects": 2.5}}, "uav[0].aiding.laser.max_rejects: expected an integer"),
+    ({"laser": 3}, "uav[0].aiding.laser: expected a table"),
+    ({"kinds": "radio"}, "uav[0].aiding.kinds: expected a list"),
+    ({"kinds": ["radio", "Laser"]}, "uav[0].aiding.kinds: 'Laser' does not match"),
+    ({"kinds": ["radio", "radio"]}, "uav[0].aiding.kinds: a kind is listed twice"),
+    ({"kinds": []}, "uav[0].aiding.kinds: expected a non-empty list"),
+    ({"kinds": ["none"]}, "uav[0].aiding.kinds: 'none' is the coasting mode"),
+    ({"suspect_hold_s": math.nan}, "uav[0].aiding.suspect_hold_s: expected a number"),
+    ({"max_senders": 0}, "uav[0].aiding.max_senders: must be >= 1"),
 ])
-def test_from_mapping_rejects_bad_tables_naming_file_and_key(table, words):
+def test_from_mapping_rejects_bad_tables_naming_file_and_key(table, message):
     with pytest.raises(ConfigError) as exc:
         AidingConfig.from_mapping(table, WHERE)
-    for w in words:
-        assert w in str(exc.value)
+    assert str(exc.value).startswith(f"uav.toml: {message}"), str(exc.value)
 
 
 def _sender(rx, rejects=(), passes=0, health="ok", max_rejects=3):

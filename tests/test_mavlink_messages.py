@@ -406,7 +406,7 @@ raw_imu_scale = { accel_m_s2_per_lsb = 0.0047884, gyro_rad_s_per_lsb = 0.0010653
     cfg = BridgeConfig.from_mapping(doc["uav"]["mavlink"], "s.toml [uav.mavlink]")
     assert cfg.rate_hz == 40.0 and cfg.origin_lla == (52.2, 10.5, 80.0)
     assert cfg.raw_imu_scale.gyro_rad_s_per_lsb == 0.0010653
-    with pytest.raises(ConfigError, match=r"s.toml \[uav.mavlink\]: unknown key 'rate'"):
+    with pytest.raises(ConfigError, match=r"s.toml \[uav.mavlink\]: rate: unknown key"):
         BridgeConfig.from_mapping({"url": "udpout:127.0.0.1:1", "rate": 3}, "s.toml [uav.mavlink]")
     with pytest.raises(ConfigError, match=r"s.toml \[m\]: .*system_id"):
         BridgeConfig.from_mapping({"url": "udpout:127.0.0.1:1", "system_id": 0}, "s.toml [m]")

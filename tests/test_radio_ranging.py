@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from swarm_relnav.config import read_config
 from swarm_relnav.errors import ConfigError, InputError
 from swarm_relnav.radio import (
     OcclusionBox,
     RangingConfig,
     RangingModel,
-    from_mapping,
     segments_blocked,
 )
 from swarm_relnav.rotation import rot_z
@@ -118,12 +118,12 @@ def test_config_validation_names_field():
 
 
 def test_from_mapping_unknown_key_and_bad_value_name_where():
-    cfg = from_mapping(RangingConfig, {"sigma_m": 0.05, "rate_hz": 20}, "s.toml [radio.ranging]")
+    cfg = read_config(RangingConfig, {"sigma_m": 0.05, "rate_hz": 20}, "s.toml [radio.ranging]")
     assert cfg.sigma_m == 0.05 and cfg.rate_hz == 20
-    with pytest.raises(ConfigError, match=r"s.toml \[radio.ranging\]: unknown key 'sigma'"):
-        from_mapping(RangingConfig, {"sigma": 0.05}, "s.toml [radio.ranging]")
-    with pytest.raises(ConfigError, match=r"s.toml \[radio.ranging\]: RangingConfig.rate_hz"):
-        from_mapping(RangingConfig, {"rate_hz": -1}, "s.toml [radio.ranging]")
+    with pytest.raises(ConfigError, match=r"s.toml \[radio.ranging\]: sigma: unknown key"):
+        read_config(RangingConfig, {"sigma": 0.05}, "s.toml [radio.ranging]")
+    with pytest.raises(ConfigError, match=r"s.toml \[radio.ranging\]: rate_hz: must be"):
+        read_config(RangingConfig, {"rate_hz": -1}, "s.toml [radio.ranging]")
 
 
 def test_measure_shape_errors():

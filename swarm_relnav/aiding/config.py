@@ -17,12 +17,12 @@ Every key carries its unit; every error names the file, table and key.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from swarm_relnav.config import Where, read_config, to_table
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.wire import valid_kind
 
@@ -96,24 +96,14 @@ class SourceConfig:
         _bool(o, "require_alive", self.require_alive)
 
     @classmethod
-    def from_mapping(cls, table: Mapping[str, Any], where: str,
+    def from_mapping(cls, table: Mapping[str, Any], where: Where | str,
                      base: SourceConfig | None = None) -> SourceConfig:
         """``base`` (default: the class defaults) with the keys of ``table`` replaced.
 
-        An unknown key or a bad value is a ConfigError naming ``where`` and the key.
+        Read by `swarm_relnav.config.read_config`: an unknown key or a bad value is a
+        ConfigError naming ``where`` and the key.
         """
-        if not isinstance(table, Mapping):
-            raise ConfigError(f"{where}: expected a table, got {type(table).__name__}")
-        known = {f.name for f in dataclasses.fields(cls)}
-        for key in table:
-            if key not in known:
-                raise ConfigError(f"{where}: unknown key {key!r} "
-                                  f"(known: {', '.join(sorted(known))})")
-        merged = {**dataclasses.asdict(base or cls()), **table}
-        try:
-            return cls(**merged)
-        except ConfigError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
+        return read_config(cls, table, where, defaults=base)
 
 
 #: Radio: 10 Hz ranging rounds (`RangingConfig.rate_hz`); 0.5 s = 5 missed rounds, which
@@ -187,32 +177,26 @@ class AidingConfig:
         return self.sources[kind]
 
     @classmethod
-    def from_mapping(cls, table: Mapping[str, Any], where: str) -> AidingConfig:
+    def from_mapping(cls, table: Mapping[str, Any], where: Where | str) -> AidingConfig:
         """Build from the ``[aiding]`` TOML table; ``where`` names file and table in errors.
 
         Keys: ``kinds``, ``max_seq_gap``, ``suspect_hold_s``, ``max_senders`` and one
         sub-table per listed kind (keys of `SourceConfig`), which overrides that kind's
         defaults key by key. Anything else is a ConfigError naming ``where`` and the key.
         """
+        where = Where.of(where)
         if not isinstance(table, Mapping):
             raise ConfigError(f"{where}: expected a table, got {type(table).__name__}")
         kinds = table.get("kinds", cls.kinds)
-        if isinstance(kinds, list):
-            kinds = tuple(kinds)
-        scalars = {"kinds", "max_seq_gap", "suspect_hold_s", "max_senders"}
-        listed = set(kinds) if isinstance(kinds, tuple) else set()
-        sources = {}
-        for key, value in table.items():
-            if key in scalars:
-                continue
-            if key not in listed:
-                raise ConfigError(f"{where}: unknown key {key!r} (known: "
-                                  f"{', '.join(sorted(scalars))}, or a table per listed kind)")
-            base = DEFAULT_SOURCES.get(key, GENERIC_SOURCE)
-            sources[key] = SourceConfig.from_mapping(value, f"{where}.{key}", base)
-        args = {k: table[k] for k in scalars if k in table}
-        args["kinds"] = kinds
-        try:
-            return cls(sources=sources, **args)
-        except ConfigError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
+        listed = set(kinds) if isinstance(kinds, list | tuple) else set()
+        sources = {k: SourceConfig.from_mapping(v, where.sub(k),
+                                                DEFAULT_SOURCES.get(k, GENERIC_SOURCE))
+                   for k, v in table.items() if k in listed}
+        scalars = {k: v for k, v in table.items() if k not in sources}
+        return read_config(cls, scalars, where, given={"sources": sources})
+
+    def to_mapping(self) -> dict[str, Any]:
+        """The ``[aiding]`` table (`from_mapping`'s input) with every key of every kind."""
+        out = to_table(self)
+        sources = out.pop("sources")
+        return {**out, **sources}

@@ -1,13 +1,17 @@
-"""Bridge configuration: a validated frozen dataclass, loadable from a TOML table."""
+"""Bridge configuration: a validated frozen dataclass, loadable from a TOML table.
+
+In a scenario it is the ``[uav.mavlink]`` table (see docs/mavlink.md for its precedence
+against ``agent --mavlink``).
+"""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..config import Where, read_config
 from ..earth import Origin
 from ..errors import ConfigError, InputError
 from . import messages as mm
@@ -130,30 +134,12 @@ class BridgeConfig:
                     raise ConfigError(f"mavlink {name}: {exc}") from None
 
     @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any], where: str) -> BridgeConfig:
-        """Build from a TOML table whose keys are the field names.
+    def from_mapping(cls, mapping: Mapping[str, Any], where: Where | str) -> BridgeConfig:
+        """Build from a TOML table whose keys are the field names (`read_config`).
 
         ``raw_imu_scale`` is a sub-table ``{accel_m_s2_per_lsb, gyro_rad_s_per_lsb}``;
         ``origin_lla`` / ``local_origin_lla`` are ``[lat_deg, lon_deg, h_m]``.
-        ``where`` (file and table, e.g. ``"scenario.toml [uav.mavlink]"``) prefixes
+        ``where`` (file and table, e.g. ``Where("s.toml", "uav[0].mavlink")``) prefixes
         every error; an unknown key is an error.
         """
-        known = {f.name for f in dataclasses.fields(cls)}
-        for key in mapping:
-            if key not in known:
-                raise ConfigError(f"{where}: unknown key {key!r} "
-                                  f"(known: {', '.join(sorted(known))})")
-        kw = dict(mapping)
-        try:
-            if "raw_imu_scale" in kw:
-                sub = kw["raw_imu_scale"]
-                keys = {f.name for f in dataclasses.fields(RawImuScale)}
-                if not isinstance(sub, Mapping) or set(sub) - keys:
-                    raise ConfigError(f"raw_imu_scale must be a table with keys {sorted(keys)}")
-                kw["raw_imu_scale"] = RawImuScale(**sub)
-            for name in ("origin_lla", "local_origin_lla"):
-                if kw.get(name) is not None:
-                    kw[name] = tuple(kw[name])
-            return cls(**kw)
-        except (ConfigError, TypeError) as exc:
-            raise ConfigError(f"{where}: {exc}") from None
+        return read_config(cls, mapping, where)

@@ -9,7 +9,6 @@ See docs/radio.md. Modules, in import order:
 - `system`: the swarm's radio subsystem producing `RelativeFix` messages.
 """
 
-from swarm_relnav.radio._config import from_mapping
 from swarm_relnav.radio.faults import ALL_MEMBERS, FAULT_MODES, FaultEffect, RadioFault, RadioFaults
 from swarm_relnav.radio.multilat import (
     NO_FIX_REASONS,
@@ -30,7 +29,6 @@ from swarm_relnav.radio.schedule import ANCHOR, MOVER, LeapfrogSchedule, Leg
 from swarm_relnav.radio.system import RADIO_KIND, RadioSystem, anchor_set_id
 
 __all__ = [
-    "from_mapping",
     "ALL_MEMBERS",
     "FAULT_MODES",
     "FaultEffect",

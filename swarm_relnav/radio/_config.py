@@ -1,20 +1,16 @@
 """Validation helpers shared by the radio configuration dataclasses.
 
-Every check raises `swarm_relnav.errors.ConfigError` with a message that names
-the dataclass and field (``RangingConfig.sigma_m: must be >= 0, got -1.0``), so
-the command line can print it as one line.
+Every check raises `swarm_relnav.errors.ConfigError` with a message that names the
+dataclass and field (``RangingConfig.sigma_m: must be >= 0, got -1.0``), so the command
+line can print it as one line. TOML tables are read into these dataclasses by
+`swarm_relnav.config.read_config`, which puts the file and key in front.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Mapping
-from typing import Any, TypeVar
 
 from swarm_relnav.errors import ConfigError
-
-T = TypeVar("T")
 
 
 def field_error(owner: object, name: str, message: str) -> ConfigError:
@@ -54,28 +50,3 @@ def check_choice(owner: object, name: str, choices: tuple[str, ...]) -> str:
     if x not in choices:
         raise field_error(owner, name, f"must be one of {', '.join(choices)}, got {x!r}")
     return x
-
-
-def from_mapping(cls: type[T], mapping: Mapping[str, Any], where: str) -> T:
-    """Build the config dataclass ``cls`` from a TOML table.
-
-    Parameters
-    ----------
-    cls : a frozen config dataclass of this package.
-    mapping : key -> value, keys named exactly as the dataclass fields (units in the names).
-    where : the file and table the mapping came from, quoted in errors
-        (``"scenario.toml [radio.ranging]"``).
-
-    Raises
-    ------
-    ConfigError
-        On an unknown key (named with ``where``) or an invalid value.
-    """
-    known = {f.name for f in dataclasses.fields(cls)}
-    for key in mapping:
-        if key not in known:
-            raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(sorted(known))})")
-    try:
-        return cls(**dict(mapping))
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
