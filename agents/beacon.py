@@ -17,17 +17,13 @@ import numpy as np
 from swarm_relnav.bus import RelnavBus
 from swarm_relnav.radio import (
     RADIO_KIND,
-    LeapfrogSchedule,
-    MultilatConfig,
     RadioFaults,
     RadioSystem,
-    RangingConfig,
     RangingModel,
 )
 from swarm_relnav.wire import NavState
 
 from .base import Agent
-from .config_reader import dataclass_from_table
 from .scenario import BeaconSpec, Scenario, scenario_rng
 from .world import World
 
@@ -48,14 +44,10 @@ class BeaconAgent(Agent):
         self._state_next_t = 0.0
         self.radio: RadioSystem | None = None
         if sc.radio.enabled and sc.radio.host == spec.id:
-            where = f"{sc.name}: radio"
-            faults = RadioFaults.from_mapping_list(sc.radio.faults, f"{where}.faults")
-            ranging = RangingModel(
-                dataclass_from_table(RangingConfig, sc.radio.ranging, f"{where}.ranging"),
-                scenario_rng(sc, seed, "radio/ranging"), faults=faults)
-            self.radio = RadioSystem(
-                LeapfrogSchedule.from_mapping(sc.radio.schedule, f"{where}.schedule"), ranging,
-                dataclass_from_table(MultilatConfig, sc.radio.multilat, f"{where}.multilat"))
+            faults = RadioFaults(sc.radio.faults)
+            ranging = RangingModel(sc.radio.ranging, scenario_rng(sc, seed, "radio/ranging"),
+                                   faults=faults)
+            self.radio = RadioSystem(sc.radio.schedule.build(), ranging, sc.radio.multilat)
             # A token per anchor set its fixes are sent under: the UAVs' radio source
             # requires one (`SourceConfig.require_alive`), so an id nobody announced is
             # dropped, and the host's departure takes the radio away at once.

@@ -4,112 +4,208 @@ A scenario is everything every process of a run loads identically: the
 swarm origin, the world (ground, clutter), each agent's truth (trajectory,
 sensor errors) and configuration, the radio system, and the clock. Built-in
 scenarios (`BUILTIN`) ship inside the package; a path to any TOML file works too.
-Unknown keys are errors naming the file and the key.
+
+Every table, the library's included (``[ugv.scanner.detector]``, ``[uav.aiding]``,
+``[radio.ranging]``, ``[uav.mavlink]``, ...), is read by `swarm_relnav.config.read_config`
+when the scenario loads: the same unit rule for every key (``phi0_deg`` and
+``lambda_deg`` alike), unknown keys are errors naming the file and the dotted key.
+`load_scenario` is `read_scenario_file` (TOML -> dict) followed by `scenario_from_table`
+(dict -> validated `Scenario`); `scenario_table` is the inverse, which
+`write_resolved_scenario` writes into every run folder. See docs/scenarios.md.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from swarm_relnav.aiding import AidingConfig
+from swarm_relnav.config import Where, dumps, param, read_config, to_table
+from swarm_relnav.crossing import CrossingConfig
 from swarm_relnav.errors import ConfigError
-from swarm_relnav.wire import valid_id
-
-from .config_reader import Table
+from swarm_relnav.laser import BeamModel
+from swarm_relnav.laser.detect import DetectorConfig
+from swarm_relnav.mavlink import BridgeConfig
+from swarm_relnav.radio import LeapfrogSchedule, MultilatConfig, RadioFault, RangingConfig
 
 __all__ = [
     "BUILTIN", "Scenario", "UavSpec", "UgvSpec", "BeaconSpec", "ScannerSpec", "BoxSpec",
-    "RadioSpec", "load_scenario", "resolve_scenario",
+    "RadioSpec", "ScheduleSpec", "OrbitPath", "load_scenario", "resolve_scenario",
+    "read_scenario_file", "scenario_from_table", "scenario_table", "write_resolved_scenario",
+    "RESOLVED_NAME",
 ]
 
 BUILTIN = ("paper_circle", "turret_tracking", "leapfrog_fallback", "swarm_large")
+RESOLVED_NAME = "scenario.resolved.toml"
 _DEG = math.pi / 180.0
+_IMU_MODELS = ("adis16488", "perfect")
+#: Floor on a UAV's broadcast position std (m) when a rover associates a detection with it.
+_STATE_MIN_STD_M = 0.5
 
 
 @dataclass(frozen=True)
 class BoxSpec:
     """A clutter box: centre (m, n), edge lengths (m), heading (rad)."""
 
-    centre_n_m: tuple[float, float, float]
-    size_m: tuple[float, float, float]
-    yaw_rad: float = 0.0
+    centre_n_m: tuple[float, float, float] = param()
+    size_m: tuple[float, float, float] = param(above=0.0)
+    yaw_rad: float = param(0.0)
 
 
 @dataclass(frozen=True)
 class ScannerSpec:
-    """The UGV's laser scanner on its turret."""
+    """The UGV's laser scanner on its turret (angles in rad; the file may give them in deg).
 
-    preset: str = "paper"
-    lever_arm_b_m: tuple[float, float, float] = (0.0, 0.0, -0.4)
-    turret: str = "fixed"          # "fixed", "rotate" or "track"
-    phi0_rad: float = 0.0
-    rate_rad_s: float = 0.0         # "rotate": constant turret rate
-    slew_rad_s: float = 3.0         # "track": maximum turret rate
-    dither_rad: float = 0.0         # "track": sweep amplitude about the aim point
-    dither_hz: float = 2.0
-    encoder_std_rad: float = 0.0005
-    beam: dict = field(default_factory=dict)   # BeamModel keyword arguments; {} = default
-    detector: dict = field(default_factory=dict)
-    crossing: dict = field(default_factory=dict)   # swarm_relnav.crossing.CrossingConfig
-    assoc_min_std_m: float = 0.5
+    ``beam`` None: exact ranges (the file's ``beam = { exact = true }``). ``detector``'s
+    ``ground_d_m`` defaults to the world's ground.
+    """
+
+    CONFIG_ALIASES: ClassVar[Mapping[str, str]] = {
+        "assoc_min_std_m": "detector.state_min_std_m"}
+
+    preset: str = param("paper", choices=("paper", "utm30lx"))
+    lever_arm_b_m: tuple[float, float, float] = param((0.0, 0.0, -0.4))
+    turret: str = param("fixed", choices=("fixed", "rotate", "track"))
+    phi0_rad: float = param(0.0)
+    rate_rad_s: float = param(0.0)                     # "rotate": constant turret rate
+    slew_rad_s: float = param(180.0 * _DEG, above=0.0)  # "track": maximum turret rate
+    dither_rad: float = param(0.0, min_value=0.0)      # "track": sweep about the aim point
+    dither_hz: float = param(2.0, above=0.0)
+    encoder_std_rad: float = param(0.03 * _DEG, min_value=0.0)
+    beam: BeamModel | None = field(default_factory=BeamModel)
+    detector: DetectorConfig = field(
+        default_factory=lambda: DetectorConfig(state_min_std_m=_STATE_MIN_STD_M))
+    crossing: CrossingConfig = field(default_factory=CrossingConfig)
     publish_scans: bool = False
 
 
 @dataclass(frozen=True)
 class UgvSpec:
-    id: str
-    position_n_m: tuple[float, float, float]
-    yaw_rad: float
-    motion: str                      # "fixed" or "circle"
-    circle_radius_m: float
-    speed_m_s: float
-    pos_std_m: float                 # the rover's own pose uncertainty
-    att_std_rad: float
-    scanner: ScannerSpec
+    id: str = param(agent_id=True)
+    position_n_m: tuple[float, float, float] = param()
+    yaw_rad: float = param(0.0)
+    motion: str = param("fixed", choices=("fixed", "circle"))
+    circle_radius_m: float = param(10.0, above=0.0)
+    speed_m_s: float = param(0.0, min_value=0.0)
+    pos_std_m: float = param(0.02, min_value=0.0)     # the rover's own pose uncertainty
+    att_std_rad: float = param(0.1 * _DEG, min_value=0.0)
+    scanner: ScannerSpec = field(default_factory=ScannerSpec)
+
+
+@dataclass(frozen=True)
+class OrbitPath:
+    """``[uav.path] type = "orbit"``: `swarm_relnav.sim.trajectory.paper_flight`'s parameters."""
+
+    type: str = param(choices=("orbit",))
+    centre_n_m: tuple[float, float, float] = param((0.0, 0.0, 0.0))
+    takeoff_radius_m: float = param(2.0, above=0.0)
+    circle_radius_m: float = param(8.0, above=0.0)
+    speed_m_s: float = param(5.0, above=0.0)
+    ground_height_m: float = param(0.125, min_value=0.0)
+    height0_m: float = param(2.0, min_value=0.0)
+    height1_m: float = param(12.0, min_value=0.0)
+    azimuth0_rad: float = param(0.0)
+    transition_s: float = param(4.0, above=0.0)
+    ramp_s: float = param(2.0, above=0.0)
+    clockwise: bool = True
+    climb_s: float = param(0.0, min_value=0.0)
+    spin_s: float = param(0.0, min_value=0.0)
+
+
+@dataclass(frozen=True)
+class _Imu:
+    model: str = param("adis16488", choices=_IMU_MODELS)
+    rate_hz: float = param(200.0, above=0.0)
 
 
 @dataclass(frozen=True)
 class UavSpec:
-    id: str
-    path: dict                       # {"type": ..., parameters in SI}
-    imu_model: str
-    imu_rate_hz: float
-    aiding: dict                     # table for swarm_relnav.aiding.AidingConfig
-    init_pos_std_m: float
-    init_vel_std_m_s: float
-    init_att_std_rad: tuple[float, float, float]   # about north, east, down (down = heading)
-    state_rate_hz: float
-    size_m: tuple[float, float, float]
-    takeoff_s: float                 # on the ground (zero-velocity updates) before this
+    id: str = param(agent_id=True)
+    path: dict = param()              # `OrbitPath` fields (SI) by name, "type" first
+    imu_model: str = param()
+    imu_rate_hz: float = param()
+    aiding: AidingConfig = field(default_factory=AidingConfig)
+    init_pos_std_m: float = param(0.05, above=0.0)
+    init_vel_std_m_s: float = param(0.05, above=0.0)
+    # about north, east, down (down = heading); the file may give one number for all
+    init_att_std_rad: tuple[float, float, float] = param((2.0 * _DEG,) * 3, above=0.0)
+    state_rate_hz: float = param(10.0, above=0.0)
+    size_m: tuple[float, float, float] = param((0.6, 0.6, 0.25), above=0.0)
+    takeoff_s: float = param(10.0, min_value=0.0)  # on the ground (zero-velocity updates) before
+    mavlink: BridgeConfig | None = None  # `agent uav`'s autopilot link; `--mavlink URL` wins
 
 
 @dataclass(frozen=True)
 class BeaconSpec:
-    id: str
-    position_n_m: tuple[float, float, float]
-    pos_std_m: float
+    id: str = param(agent_id=True)
+    position_n_m: tuple[float, float, float] = param()
+    pos_std_m: float = param(0.05, min_value=0.0)
+
+
+@dataclass(frozen=True)
+class ScheduleSpec:
+    """``[radio.schedule]``: the `LeapfrogSchedule` parameters (validated by building one)."""
+
+    groups: tuple[tuple[str, ...], ...] = param()
+    period_s: float | None = None
+    fixed_anchors: tuple[str, ...] = ()
+    t0_s: float = param(0.0)
+
+    def __post_init__(self) -> None:
+        self.build()
+
+    def build(self) -> LeapfrogSchedule:
+        """A fresh schedule (it keeps state as goal reports arrive)."""
+        return LeapfrogSchedule(self.groups, self.period_s, fixed_anchors=self.fixed_anchors,
+                                t0_s=self.t0_s)
 
 
 @dataclass(frozen=True)
 class RadioSpec:
-    enabled: bool
-    host: str
-    ranging: dict
-    schedule: dict
-    multilat: dict
-    faults: tuple[dict, ...]
+    enabled: bool = False
+    host: str = ""                    # a [[beacon]] id; default the first beacon
+    ranging: RangingConfig = field(default_factory=RangingConfig)
+    schedule: ScheduleSpec | None = None
+    multilat: MultilatConfig = field(default_factory=MultilatConfig)
+    faults: tuple[RadioFault, ...] = ()
+
+
+@dataclass(frozen=True)
+class _Head:
+    duration_s: float = param(above=0.0)     # total simulated time
+    name: str = ""
+    description: str = ""
+    nominal_duration_s: float = param(0.0, min_value=0.0)   # trajectories; 0 = duration_s
+    step_s: float = param(0.025, above=0.0)
+    seed: int = param(1, min_value=0)
+    swarm: str = param("default", agent_id=True)
+    paper_comparison: bool = False
+
+
+@dataclass(frozen=True)
+class _Origin:
+    lat_deg: float = param(min_value=-90.0, max_value=90.0)
+    lon_deg: float = param()
+    h_m: float = param()
+
+
+@dataclass(frozen=True)
+class _World:
+    ground_d_m: float | None = param(0.0)     # None (``false`` in the file): no ground
+    clutter: tuple[BoxSpec, ...] = ()
 
 
 @dataclass(frozen=True)
 class Scenario:
     name: str
-    source: str
+    source: str = field(compare=False)
     description: str
     origin_lla: tuple[float, float, float]
     duration_s: float                # total simulated time
@@ -123,7 +219,6 @@ class Scenario:
     beacons: tuple[BeaconSpec, ...]
     radio: RadioSpec
     paper_comparison: bool
-    raw: dict = field(repr=False, compare=False, default_factory=dict)
     nominal_duration_s: float = 0.0   # the file's duration: trajectories follow it
 
     def __post_init__(self) -> None:
@@ -138,13 +233,7 @@ class Scenario:
         """The same scenario run for another time; the trajectories stay those of the file."""
         if not (math.isfinite(duration_s) and duration_s > 0):
             raise ConfigError(f"--duration must be > 0 s, got {duration_s}")
-        return _replace(self, duration_s=float(duration_s))
-
-
-def _replace(obj, **kw):
-    from dataclasses import replace
-
-    return replace(obj, **kw)
+        return replace(self, duration_s=float(duration_s))
 
 
 def resolve_scenario(name_or_path: str) -> Path:
@@ -160,200 +249,155 @@ def resolve_scenario(name_or_path: str) -> Path:
     return path
 
 
+def read_scenario_file(name_or_path: str) -> tuple[dict, Path]:
+    """The TOML table of a scenario (by built-in name or path) and the file's path."""
+    path = resolve_scenario(name_or_path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8")), path
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path.name}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path.name}: cannot read: {exc}") from None
+
+
 def load_scenario(name_or_path: str) -> Scenario:
     """Read and validate a scenario (see the module docstring)."""
-    path = resolve_scenario(name_or_path)
-    fname = path.name
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{fname}: not valid TOML: {exc}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{fname}: cannot read: {exc}") from None
-    top = Table(data, fname)
-    sc = _parse(top, fname, str(path))
-    top.done()
-    return _replace(sc, raw=data)
+    data, path = read_scenario_file(name_or_path)
+    return scenario_from_table(data, path.name, str(path))
 
 
-def _agent_id(t: Table, seen: set[str]) -> str:
-    aid = t.string("id")
-    if not valid_id(aid):
-        raise t.error("id", f"{aid!r} is not a valid id ([A-Za-z0-9_-]{{1,32}})")
-    if aid in seen:
-        raise t.error("id", f"duplicate agent id {aid!r}")
-    seen.add(aid)
-    return aid
+_TABLES = ("origin", "world", "imu", "ugv", "uav", "beacon", "radio")
 
 
-def _parse(top: Table, fname: str, source: str) -> Scenario:
-    name = top.string("name", Path(fname).stem)
-    description = top.string("description", "")
-    duration_s = top.number("duration_s", above=0.0)
-    step_s = top.number("step_s", 0.025, above=0.0)
-    seed = top.integer("seed", 1, min_value=0)
-    swarm = top.string("swarm", "default")
-    if not valid_id(swarm):
-        raise top.error("swarm", f"{swarm!r} is not a valid id")
-    paper = top.boolean("paper_comparison", False)
-    o = top.table("origin", required=True)
-    lat, lon, h = o.number("lat_deg"), o.number("lon_deg"), o.number("h_m")
-    if not -90.0 <= lat <= 90.0:
-        raise o.error("lat_deg", f"must be in [-90, 90], got {lat}")
-    o.done()
+def _table(data: Mapping, key: str, where: Where, required: bool = False) -> Mapping:
+    v = data.get(key)
+    if v is None:
+        if required:
+            raise ConfigError(f"{where.key(key)}: missing")
+        return {}
+    if not isinstance(v, Mapping):
+        raise ConfigError(f"{where.key(key)}: expected a table, got {v!r}")
+    return v
 
-    w = top.table("world")
-    ground = w.raw("ground_d_m", 0.0)
-    if ground is not None and ground is not False:
-        ground = w.number("ground_d_m", 0.0)
-    else:
-        ground = None
-    clutter = []
-    for b in w.tables("clutter"):
-        clutter.append(BoxSpec(b.vector("centre_n_m", 3), b.vector("size_m", 3),
-                               b.number("yaw_deg", 0.0) * _DEG))
-        if min(clutter[-1].size_m) <= 0:
-            raise b.error("size_m", "edge lengths must be > 0")
-        b.done()
-    w.done()
 
-    imu_defaults = top.table("imu")
-    imu_model = imu_defaults.string("model", "adis16488", choices=("adis16488", "perfect"))
-    imu_rate = imu_defaults.number("rate_hz", 200.0, above=0.0)
-    imu_defaults.done()
+def _array(data: Mapping, key: str, where: Where) -> list[Mapping]:
+    v = data.get(key, [])
+    if not isinstance(v, list) or not all(isinstance(x, Mapping) for x in v):
+        raise ConfigError(f"{where.key(key)}: expected an array of tables ([[{key}]])")
+    return v
+
+
+def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -> Scenario:
+    """Validate a scenario's TOML table (``fname`` names the file in every error)."""
+    top = Where(fname)
+    head = read_config(_Head, {k: v for k, v in data.items() if k not in _TABLES}, top,
+                       defaults={"name": Path(fname).stem})
+    o = read_config(_Origin, _table(data, "origin", top, required=True), top.sub("origin"))
+    world_table = dict(_table(data, "world", top))
+    if world_table.get("ground_d_m") is False:
+        world_table["ground_d_m"] = None
+    world = read_config(_World, world_table, top.sub("world"))
+    imu = read_config(_Imu, _table(data, "imu", top), top.sub("imu"))
 
     seen: set[str] = set()
-    ugvs = tuple(_ugv(t, seen) for t in top.tables("ugv"))
-    uavs = tuple(_uav(t, seen, imu_model, imu_rate) for t in top.tables("uav"))
-    beacons = []
-    for t in top.tables("beacon"):
-        beacons.append(BeaconSpec(_agent_id(t, seen), t.vector("position_n_m", 3),
-                                  t.number("pos_std_m", 0.05, min_value=0.0)))
-        t.done()
+
+    def unique(spec, where: Where):
+        if spec.id in seen:
+            raise ConfigError(f"{where.key('id')}: duplicate agent id {spec.id!r}")
+        seen.add(spec.id)
+        return spec
+
+    scanner = ScannerSpec(detector=replace(ScannerSpec().detector, ground_d_m=world.ground_d_m))
+    ugvs = tuple(unique(_ugv(t, top.sub("ugv").item(i), scanner), top.sub("ugv").item(i))
+                 for i, t in enumerate(_array(data, "ugv", top)))
+    uavs = tuple(unique(_uav(t, top.sub("uav").item(i), imu), top.sub("uav").item(i))
+                 for i, t in enumerate(_array(data, "uav", top)))
+    beacons = tuple(unique(read_config(BeaconSpec, t, top.sub("beacon").item(i)),
+                           top.sub("beacon").item(i))
+                    for i, t in enumerate(_array(data, "beacon", top)))
     if not uavs:
-        raise top.error("uav", "a scenario needs at least one [[uav]]")
+        raise ConfigError(f"{top.key('uav')}: a scenario needs at least one [[uav]]")
 
-    r = top.table("radio")
-    radio = RadioSpec(
-        enabled=r.boolean("enabled", False),
-        host=r.string("host", beacons[0].id if beacons else ""),
-        ranging=r.mapping("ranging"),
-        schedule=r.mapping("schedule"),
-        multilat=r.mapping("multilat"),
-        faults=r.mappings("faults"),
-    )
+    rw = top.sub("radio")
+    radio = read_config(RadioSpec, _table(data, "radio", top), rw,
+                        defaults={"host": beacons[0].id if beacons else ""})
     if radio.enabled and radio.host not in {b.id for b in beacons}:
-        raise r.error("host", f"radio host {radio.host!r} is not a [[beacon]] id")
-    r.done()
-    return Scenario(name, source, description, (lat, lon, h), duration_s, step_s, seed, swarm,
-                    ground, tuple(clutter), ugvs, uavs, tuple(beacons), radio, paper)
+        raise ConfigError(f"{rw.key('host')}: radio host {radio.host!r} is not a [[beacon]] id")
+    if radio.enabled and radio.schedule is None:
+        raise ConfigError(f"{rw.key('schedule')}: missing (the radio is enabled)")
+    return Scenario(head.name, source, head.description, (o.lat_deg, o.lon_deg, o.h_m),
+                    head.duration_s, head.step_s, head.seed, head.swarm, world.ground_d_m,
+                    world.clutter, ugvs, uavs, beacons, radio, head.paper_comparison,
+                    head.nominal_duration_s)
 
 
-def _ugv(t: Table, seen: set[str]) -> UgvSpec:
-    aid = _agent_id(t, seen)
-    s = t.table("scanner")
-    scanner = ScannerSpec(
-        preset=s.string("preset", "paper", choices=("paper", "utm30lx")),
-        lever_arm_b_m=s.vector("lever_arm_b_m", 3, (0.0, 0.0, -0.4)),
-        turret=s.string("turret", "fixed", choices=("fixed", "rotate", "track")),
-        phi0_rad=s.number("phi0_deg", 0.0) * _DEG,
-        rate_rad_s=s.number("rate_deg_s", 0.0) * _DEG,
-        slew_rad_s=s.number("slew_deg_s", 180.0, above=0.0) * _DEG,
-        dither_rad=s.number("dither_deg", 0.0, min_value=0.0) * _DEG,
-        dither_hz=s.number("dither_hz", 2.0, above=0.0),
-        encoder_std_rad=s.number("encoder_std_deg", 0.03, min_value=0.0) * _DEG,
-        beam=s.mapping("beam"),
-        detector=s.mapping("detector"),
-        crossing=s.mapping("crossing"),
-        assoc_min_std_m=s.number("assoc_min_std_m", 0.5, min_value=0.0),
-        publish_scans=s.boolean("publish_scans", False),
-    )
-    s.done()
-    motion = t.string("motion", "fixed", choices=("fixed", "circle"))
-    spec = UgvSpec(
-        id=aid,
-        position_n_m=t.vector("position_n_m", 3),
-        yaw_rad=t.number("yaw_deg", 0.0) * _DEG,
-        motion=motion,
-        circle_radius_m=t.number("circle_radius_m", 10.0, above=0.0),
-        speed_m_s=t.number("speed_m_s", 0.0, min_value=0.0),
-        pos_std_m=t.number("pos_std_m", 0.02, min_value=0.0),
-        att_std_rad=t.number("att_std_deg", 0.1, min_value=0.0) * _DEG,
-        scanner=scanner,
-    )
-    t.done()
-    return spec
+def _ugv(t: Mapping, where: Where, scanner: ScannerSpec) -> UgvSpec:
+    t = dict(t)
+    s = t.get("scanner")
+    if isinstance(s, Mapping) and isinstance(s.get("beam"), Mapping) and "exact" in s["beam"]:
+        beam = dict(s["beam"])
+        exact = beam.pop("exact")
+        bw = where.sub("scanner").sub("beam")
+        if not isinstance(exact, bool):
+            raise ConfigError(f"{bw.key('exact')}: expected true or false, got {exact!r}")
+        if exact and beam:
+            raise ConfigError(f"{bw.key(next(iter(beam)))}: exact = true takes no other keys")
+        t["scanner"] = {**s, "beam": None if exact else beam}
+    return read_config(UgvSpec, t, where, defaults={"scanner": scanner})
 
 
-_PATH_KEYS: dict[str, dict[str, Any]] = {
-    # type -> {key: (default, scale to SI)}
-    # swarm_relnav.sim.trajectory.paper_flight: take-off beside the centre, circles
-    "orbit": {"centre_n_m": ((0.0, 0.0, 0.0), None), "takeoff_radius_m": (2.0, 1.0),
-              "circle_radius_m": (8.0, 1.0), "speed_m_s": (5.0, 1.0),
-              "ground_height_m": (0.125, 1.0), "height0_m": (2.0, 1.0),
-              "height1_m": (12.0, 1.0), "azimuth0_deg": (0.0, _DEG),
-              "transition_s": (4.0, 1.0), "ramp_s": (2.0, 1.0), "clockwise": (True, None),
-              "climb_s": (0.0, 1.0), "spin_s": (0.0, 1.0)},
-}
+def _uav(t: Mapping, where: Where, imu: _Imu) -> UavSpec:
+    t = dict(t)
+    if "path" not in t:
+        raise ConfigError(f"{where.key('path')}: missing")
+    path = asdict(read_config(OrbitPath, t.pop("path"), where.sub("path")))
+    own_imu = read_config(_Imu, t.pop("imu", {}), where.sub("imu"), defaults=imu)
+    aiding = AidingConfig.from_mapping(t.pop("aiding", {}), where.sub("aiding"))
+    for key in ("init_att_std_deg", "init_att_std_rad"):
+        v = t.get(key)
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            t[key] = [v] * 3
+    return read_config(UavSpec, t, where, given={
+        "path": path, "imu_model": own_imu.model, "imu_rate_hz": own_imu.rate_hz,
+        "aiding": aiding})
 
 
-_PATH_BOUNDS = {
-    "takeoff_radius_m": "positive", "circle_radius_m": "positive", "speed_m_s": "positive",
-    "transition_s": "positive", "ramp_s": "positive", "ground_height_m": "non-negative",
-    "height0_m": "non-negative", "height1_m": "non-negative", "climb_s": "non-negative",
-    "spin_s": "non-negative",
-}
+def scenario_table(sc: Scenario) -> dict[str, Any]:
+    """``sc`` as a scenario TOML table with every key set (`scenario_from_table`'s inverse).
+
+    Values are in the file's units (angles in degrees where they read back exactly);
+    loading the table gives a `Scenario` equal to ``sc``.
+    """
+    head = _Head(sc.duration_s, sc.name, sc.description, sc.nominal_duration_s, sc.step_s,
+                 sc.seed, sc.swarm, sc.paper_comparison)
+    ugvs = []
+    for u in sc.ugvs:
+        row = to_table(u)
+        if u.scanner.beam is None:
+            row["scanner"]["beam"] = {"exact": True}
+        ugvs.append(row)
+    uavs = []
+    for u in sc.uavs:
+        row = to_table(u)
+        row["path"] = to_table(u.path)
+        row["imu"] = {"model": row.pop("imu_model"), "rate_hz": row.pop("imu_rate_hz")}
+        row["aiding"] = u.aiding.to_mapping()
+        uavs.append(row)
+    lat, lon, h = sc.origin_lla
+    world = to_table(_World(sc.ground_d_m, sc.clutter))
+    world.setdefault("ground_d_m", False)
+    return {**to_table(head), "origin": {"lat_deg": lat, "lon_deg": lon, "h_m": h},
+            "world": world, "ugv": ugvs, "uav": uavs,
+            "beacon": [to_table(b) for b in sc.beacons], "radio": to_table(sc.radio)}
 
 
-def _uav(t: Table, seen: set[str], imu_model: str, imu_rate: float) -> UavSpec:
-    aid = _agent_id(t, seen)
-    p = t.table("path", required=True)
-    kind = p.string("type", choices=tuple(_PATH_KEYS))
-    path: dict[str, Any] = {"type": kind}
-    for key, (default, scale) in _PATH_KEYS[kind].items():
-        if key.endswith("_n_m"):
-            path[key] = p.vector(key, 3, default)
-        elif isinstance(default, bool):
-            path[key] = p.boolean(key, default)
-        else:
-            si = key.replace("_deg", "_rad")
-            bound = _PATH_BOUNDS.get(key)
-            if bound == "positive":
-                path[si] = p.number(key, default, above=0.0) * scale
-            elif bound == "non-negative":
-                path[si] = p.number(key, default, min_value=0.0) * scale
-            else:
-                path[si] = p.number(key, default) * scale
-    p.done()
-    imu = t.table("imu")
-    model = imu.string("model", imu_model, choices=("adis16488", "perfect"))
-    rate = imu.number("rate_hz", imu_rate, above=0.0)
-    imu.done()
-    spec = UavSpec(
-        id=aid,
-        path=path,
-        imu_model=model,
-        imu_rate_hz=rate,
-        aiding=t.mapping("aiding"),
-        init_pos_std_m=t.number("init_pos_std_m", 0.05, above=0.0),
-        init_vel_std_m_s=t.number("init_vel_std_m_s", 0.05, above=0.0),
-        init_att_std_rad=_att_std(t),
-        state_rate_hz=t.number("state_rate_hz", 10.0, above=0.0),
-        size_m=t.vector("size_m", 3, (0.6, 0.6, 0.25)),
-        takeoff_s=t.number("takeoff_s", 10.0, min_value=0.0),
-    )
-    t.done()
-    return spec
-
-
-def _att_std(t: Table) -> tuple[float, float, float]:
-    """``init_att_std_deg``: one number for all axes, or [north, east, down] (down: heading)."""
-    v = t.raw("init_att_std_deg", 2.0)
-    vals = t.vector("init_att_std_deg", 3) if isinstance(v, list) else (
-        t.number("init_att_std_deg", 2.0, above=0.0),) * 3
-    if min(vals) <= 0.0:
-        raise t.error("init_att_std_deg", "standard deviations must be > 0")
-    return tuple(x * _DEG for x in vals)
+def write_resolved_scenario(sc: Scenario, out_dir: Path | str) -> Path:
+    """Write ``out_dir/scenario.resolved.toml``: the run's scenario with every key set."""
+    path = Path(out_dir) / RESOLVED_NAME
+    path.write_text(dumps(scenario_table(sc), comment=(
+        f"Scenario {sc.name!r} as this run used it: every key with its value.\n"
+        "swarm-relnav sim scenario.resolved.toml reproduces the run.")), encoding="utf-8")
+    return path
 
 
 def scenario_rng(sc: Scenario, seed: int, stream: str) -> np.random.Generator:

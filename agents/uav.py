@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from swarm_relnav.aiding import AidingConfig, AidingManager
+from swarm_relnav.aiding import AidingManager
 from swarm_relnav.bus import UNKNOWN_TARGET, RelnavBus, fix_subscription_keys
 from swarm_relnav.ekf import EkfConfig, InsEkf
 from swarm_relnav.ins import Strapdown
@@ -75,8 +75,7 @@ class UavAgent(Agent):
                             vel_std_m_s=spec.init_vel_std_m_s, att_std_rad=spec.init_att_std_rad)
         self.ins_only = Strapdown(world.origin)
         self._ins_started = False
-        self.aiding = AidingManager(self.ekf, AidingConfig.from_mapping(
-            spec.aiding, f"{sc.name}: uav {spec.id} aiding"), clock=clock, own_id=spec.id)
+        self.aiding = AidingManager(self.ekf, spec.aiding, clock=clock, own_id=spec.id)
         self.clock = clock
         self.fixes = self.inbox(*fix_subscription_keys(spec.id, bus.swarm), expected=RelativeFix)
         self.healths = self.inbox(f"relnav/{bus.swarm}/health/*", expected=Health)

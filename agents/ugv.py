@@ -18,24 +18,22 @@ from collections.abc import Callable
 import numpy as np
 
 from swarm_relnav.bus import RelnavBus, fix_key
-from swarm_relnav.crossing import CrossingAggregator, CrossingConfig, pose_cov_n
+from swarm_relnav.crossing import CrossingAggregator, pose_cov_n
 from swarm_relnav.fix import ObserverPose
 from swarm_relnav.laser import (
-    BeamModel,
     LaserScan,
     ScanGeometry,
     TurretMount,
     simulate_scan,
     simulate_sweep,
 )
-from swarm_relnav.laser.detect import DetectorConfig, LaserDetector
+from swarm_relnav.laser.detect import LaserDetector
 from swarm_relnav.laser.simulate import sweep_groups
 from swarm_relnav.laser.warmup import warm_up
 from swarm_relnav.rotation import dcm_to_quat, quat_to_dcm, rotvec_to_dcm
 from swarm_relnav.wire import NavState, Scan
 
 from .base import Agent
-from .config_reader import dataclass_from_table
 from .scenario import Scenario, UgvSpec, scenario_rng
 from .world import SWEEP_GRID_S, World
 
@@ -63,18 +61,11 @@ class UgvAgent(Agent):
         s = spec.scanner
         self.geometry = ScanGeometry.paper() if s.preset == "paper" else ScanGeometry.utm30lx()
         self.mount = TurretMount(r_l_b=np.array(s.lever_arm_b_m))
-        where = f"{sc.name}: ugv {spec.id} scanner"
-        self.beam = None if s.beam.get("exact") else dataclass_from_table(
-            BeamModel, {k: v for k, v in s.beam.items() if k != "exact"}, f"{where}.beam")
-        det = dict(s.detector)
-        det.setdefault("ground_d_m", sc.ground_d_m)
-        det.setdefault("state_min_std_m", s.assoc_min_std_m)
-        self.detector = LaserDetector(self.geometry, dataclass_from_table(
-            DetectorConfig, det, f"{where}.detector"), self.mount, src=spec.id)
+        self.beam = s.beam
+        self.detector = LaserDetector(self.geometry, s.detector, self.mount, src=spec.id)
         warm_up(self.geometry, self.detector.config, self.mount)
         self.rng = scenario_rng(sc, seed, f"{spec.id}/laser")
-        self.aggregator = CrossingAggregator(dataclass_from_table(
-            CrossingConfig, dict(s.crossing), f"{where}.crossing"))
+        self.aggregator = CrossingAggregator(s.crossing)
         self.pos_err_n, self.att_err_n = world.ugv_pose_err[spec.id]
         self.C_err = rotvec_to_dcm(self.att_err_n)
         self.phi_s = s.phi0_rad

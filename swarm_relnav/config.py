@@ -13,6 +13,8 @@ The rules (documented for users in docs/scenarios.md, "Keys and units"):
 - A renamed key keeps working under its old name: a class lists them in
   ``CONFIG_ALIASES`` (old key -> new key, dotted for a key of a sub-table); reading the
   old name logs a one-line warning naming the file, the key and its new name.
+- A key left out takes the field's default; a field without one is required, unless
+  its type allows None (TOML has no null: a key left out is None there).
 - Values are checked against the field's type (number, integer, bool, string, fixed or
   variable length lists, a nested config table, an array of tables) and against the
   bounds of `param` metadata before the dataclass is built; the dataclass's own
@@ -270,8 +272,15 @@ def read_config(cls: type[T], table: Mapping[str, Any], where: Where | str, *,
         if name in defaults:
             values[name] = defaults[name]
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            raise ConfigError(f"{where.key(name)}: missing")
+            if not _optional(hints[name]):
+                raise ConfigError(f"{where.key(name)}: missing")
+            values[name] = None
     return _build(cls, {**values, **given}, where)
+
+
+def _optional(tp: Any) -> bool:
+    return (typing.get_origin(tp) in (typing.Union, types.UnionType)
+            and type(None) in typing.get_args(tp))
 
 
 def _is_numbers(value: Any) -> bool:

@@ -43,7 +43,7 @@ def test_minimal_scenario_gets_defaults(tmp_path):
     "extra, match",
     [
         ("colour = 'red'\n", r"bad.toml: colour: unknown key"),
-        ("[world]\nground_d_m = 'low'\n", r"bad.toml: world.ground_d_m: expected a finite number"),
+        ("[world]\nground_d_m = 'low'\n", r"bad.toml: world.ground_d_m: expected a number, got .low."),
         ("[[ugv]]\nid = 'uav1'\nposition_n_m = [0, 0, 0]\n", r"duplicate agent id"),
         ("[[ugv]]\nid = 'bad id!'\nposition_n_m = [0, 0, 0]\n", r"ugv\[0\].id: 'bad id!'"),
         ("[[beacon]]\nid = 'b1'\nposition_n_m = [0, 0]\n",
