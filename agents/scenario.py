@@ -17,6 +17,7 @@ when the scenario loads: the same unit rule for every key (``phi0_deg`` and
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -341,7 +342,8 @@ def _ugv(t: Mapping, where: Where, scanner: ScannerSpec) -> UgvSpec:
         if not isinstance(exact, bool):
             raise ConfigError(f"{bw.key('exact')}: expected true or false, got {exact!r}")
         if exact and beam:
-            raise ConfigError(f"{bw.key(next(iter(beam)))}: exact = true takes no other keys")
+            raise ConfigError(f"{bw.key(next(iter(beam)))}: unknown key (exact = true takes "
+                              "no other keys)")
         t["scanner"] = {**s, "beam": None if exact else beam}
     return read_config(UgvSpec, t, where, defaults={"scanner": scanner})
 
@@ -394,9 +396,13 @@ def scenario_table(sc: Scenario) -> dict[str, Any]:
 def write_resolved_scenario(sc: Scenario, out_dir: Path | str) -> Path:
     """Write ``out_dir/scenario.resolved.toml``: the run's scenario with every key set."""
     path = Path(out_dir) / RESOLVED_NAME
-    path.write_text(dumps(scenario_table(sc), comment=(
+    text = dumps(scenario_table(sc), comment=(
         f"Scenario {sc.name!r} as this run used it: every key with its value.\n"
-        "swarm-relnav sim scenario.resolved.toml reproduces the run.")), encoding="utf-8")
+        "swarm-relnav sim scenario.resolved.toml reproduces the run."))
+    # Every agent process of a run writes the same file: each replaces it whole.
+    tmp = path.with_name(f".{RESOLVED_NAME}.{os.getpid()}")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
     return path
 
 

@@ -21,11 +21,13 @@ SIGINT/SIGTERM alike.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import signal
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from agents.zenoh_args import add_zenoh_arguments, config_from_args
 from swarm_relnav.bus import RelnavBus
@@ -42,12 +44,15 @@ from swarm_relnav.sim.trace import TraceWriter
 
 from ..beacon import BeaconAgent
 from ..realtime import LoopStats, RealtimeLoop, SwarmClock, agree_epoch
-from ..scenario import BUILTIN, Scenario, load_scenario
+from ..scenario import BUILTIN, Scenario, load_scenario, write_resolved_scenario
 from ..scoring import sample_uav, score_fixes
 from ..tracing import AgentTracer
 from ..uav import UavAgent
 from ..ugv import UgvAgent
 from ..world import World
+
+if TYPE_CHECKING:
+    from swarm_relnav.mavlink import BridgeConfig
 
 NAME = "agent"
 HELP = "run one agent (ugv, uav or beacon) of a scenario in wall-clock time"
@@ -87,9 +92,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("mavlink (uav only)")
     g.add_argument("--mavlink", metavar="URL",
                    help="send HEARTBEAT and ODOMETRY (30 Hz) to an autopilot, "
-                        "e.g. udpout:127.0.0.1:14550")
-    g.add_argument("--mavlink-system-id", type=int, default=1, metavar="N",
-                   help="MAVLink system id: the vehicle's own (default 1)")
+                        "e.g. udpout:127.0.0.1:14550; replaces the url of the scenario's "
+                        "[uav.mavlink] table, whose other keys still apply")
+    g.add_argument("--mavlink-system-id", type=int, metavar="N",
+                   help="MAVLink system id: the vehicle's own (default: [uav.mavlink] "
+                        "system_id, else 1)")
     g.add_argument("--pose", choices=("sim", "local_position_ned", "global_position_int"),
                    default="sim",
                    help="ugv: its own pose from the scenario (default) or from its autopilot's "
@@ -119,8 +126,6 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ConfigError(f"--epoch must be a finite UNIX time in s, got {args.epoch}")
     if not (math.isfinite(args.start_in) and args.start_in >= 0):
         raise ConfigError(f"--start-in must be >= 0 s, got {args.start_in}")
-    if args.imu == "mavlink" and args.mavlink is None:
-        raise ConfigError("--imu mavlink needs --mavlink URL (the autopilot's link)")
     if args.pose != "sim" and (args.role != "ugv" or args.mavlink is None):
         raise ConfigError("--pose from the autopilot is for the ugv role, with --mavlink URL")
     if args.mavlink is not None:
@@ -129,7 +134,28 @@ def _check_args(args: argparse.Namespace) -> None:
                               f"not {args.role}")
         from swarm_relnav.mavlink import BridgeConfig
 
-        BridgeConfig(url=args.mavlink, system_id=args.mavlink_system_id)  # fail before Zenoh
+        BridgeConfig(url=args.mavlink, system_id=_system_id(args))  # fail before Zenoh
+
+
+def _system_id(args: argparse.Namespace, default: int = 1) -> int:
+    return default if args.mavlink_system_id is None else args.mavlink_system_id
+
+
+def _uav_link(args: argparse.Namespace, spec) -> BridgeConfig | None:
+    """The UAV's autopilot link: the scenario's ``[uav.mavlink]`` with the command line's
+    ``--mavlink`` / ``--mavlink-system-id`` over it (docs/mavlink.md, "Precedence")."""
+    from swarm_relnav.mavlink import BridgeConfig
+
+    base = spec.mavlink
+    if base is None and args.mavlink is None:
+        if args.imu == "mavlink":
+            raise ConfigError("--imu mavlink needs --mavlink URL or a [uav.mavlink] table "
+                              "(the autopilot's link)")
+        return None
+    url = args.mavlink if args.mavlink is not None else base.url
+    if base is None:
+        return BridgeConfig(url=url, system_id=_system_id(args))
+    return dataclasses.replace(base, url=url, system_id=_system_id(args, base.system_id))
 
 
 class _Recorder:
@@ -186,7 +212,7 @@ def _make_agent(args, spec, sc: Scenario, world: World, bus: RelnavBus, seed: in
 
         from ..mavlink_imu import MavlinkPose
 
-        bridge = MavlinkBridge(BridgeConfig(url=args.mavlink, system_id=args.mavlink_system_id,
+        bridge = MavlinkBridge(BridgeConfig(url=args.mavlink, system_id=_system_id(args),
                                             epoch_unix_s=clock.epoch_unix_s,
                                             pose_source=args.pose, origin_lla=sc.origin_lla),
                                clock_s=clock.now).start()
@@ -195,11 +221,11 @@ def _make_agent(args, spec, sc: Scenario, world: World, bus: RelnavBus, seed: in
     if args.role == "beacon":
         return BeaconAgent(spec, sc, world, bus, seed), None
     bridge = None
-    if args.mavlink is not None:
-        from swarm_relnav.mavlink import BridgeConfig, MavlinkBridge
+    link = _uav_link(args, spec)
+    if link is not None:
+        from swarm_relnav.mavlink import MavlinkBridge
 
-        cfg = BridgeConfig(url=args.mavlink, system_id=args.mavlink_system_id,
-                           epoch_unix_s=clock.epoch_unix_s)
+        cfg = dataclasses.replace(link, epoch_unix_s=clock.epoch_unix_s)
         bridge = MavlinkBridge(cfg, clock_s=clock.now).start()
     try:
         # The delayed-fusion window covers the fix pipeline's latency, which is wall time:
@@ -240,6 +266,8 @@ def run(args: argparse.Namespace) -> int:
     _check_args(args)
     sc = load_scenario(args.scenario)
     spec = _spec(sc, args.role, args.id)
+    if args.role == "uav":
+        _uav_link(args, spec)      # a bad link fails before Zenoh
     seed = sc.seed if args.seed is None else args.seed
     conf = config_from_args(args)
     stop = threading.Event()
@@ -279,6 +307,7 @@ def run(args: argparse.Namespace) -> int:
                  "%.3f s", args.id, st.steps, st.catchups, st.late_start_s, st.max_lag_s)
         if args.out:
             path = _write_metrics(Path(args.out), sc, seed, st, rec, agent, bus)
+            write_resolved_scenario(dataclasses.replace(sc, seed=seed), args.out)
             trace.close()
             log.info("%s: wrote %s and %s", args.id, path, trace.out_dir)
         print(f"agent {args.id} {'stopped' if st.stopped else 'done'} at t={st.t_end_s:.3f} s",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 from swarm_relnav.sim.metrics import write_metrics
@@ -10,7 +11,7 @@ from swarm_relnav.sim.progress import Progress
 from swarm_relnav.sim.summary import summary_table
 
 from ..runner import SwarmRunner
-from ..scenario import BUILTIN, load_scenario
+from ..scenario import BUILTIN, load_scenario, write_resolved_scenario
 
 NAME = "sim"
 HELP = "run a scenario (default paper_circle) in the in-process swarm simulator"
@@ -36,12 +37,13 @@ def run(args: argparse.Namespace) -> int:
     seed = sc.seed if args.seed is None else args.seed
     out = Path(args.out) if args.out else Path("swarm-relnav-out") / f"{sc.name}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
+    resolved = write_resolved_scenario(replace(sc, seed=seed), out)
     print(f"swarm-relnav sim: {sc.name} (seed {seed}, {sc.duration_s:g} s simulated) -> {out}/")
     with Progress(sc.duration_s) as progress:
         result = SwarmRunner(sc, seed, out, trace=not args.no_trace, progress=progress).run()
     write_metrics(out / "metrics.json", result.metrics)
     print(summary_table(result.metrics, paper=sc.paper_comparison))
-    written = [out / "metrics.json"]
+    written = [out / "metrics.json", resolved]
     if not args.no_plots and not args.no_trace:
         from swarm_relnav.sim.plots import make_plots
         from swarm_relnav.sim.trace import read_trace
