@@ -7,7 +7,6 @@ identical Scenario and an identical run.
 
 import copy
 import json
-import logging
 import math
 import tomllib
 from dataclasses import dataclass, replace
@@ -79,53 +78,6 @@ def test_a_field_the_class_rejects_is_named_by_its_key():
         read_config(RangingConfig, {"rate_hz": -1.0}, Where("s.toml", "radio.ranging"))
 
 
-BASE = """
-duration_s = 10.0
-[origin]
-lat_deg = 52.0
-lon_deg = 10.0
-h_m = 0.0
-[[ugv]]
-id = "ugv1"
-position_n_m = [0.0, 0.0, -0.3]
-[ugv.scanner]
-"""
-UAV = """
-[[uav]]
-id = "uav1"
-[uav.path]
-type = "orbit"
-"""
-
-
-def _load(tmp_path, text, name="s.toml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return load_scenario(str(p))
-
-
-def test_library_tables_follow_the_same_unit_rule(tmp_path):
-    sc = _load(tmp_path, BASE + "phi0_deg = 90.0\n[ugv.scanner.detector]\nlambda_deg = 5.0\n"
-               + UAV)
-    s = sc.ugvs[0].scanner
-    assert s.phi0_rad == 90.0 * DEG and s.detector.lambda_rad == 5.0 * DEG
-    sc = _load(tmp_path, BASE + "[ugv.scanner.detector]\nlambda_rad = 0.1\n" + UAV)
-    assert sc.ugvs[0].scanner.detector.lambda_rad == 0.1
-
-
-def test_a_renamed_key_still_loads_with_a_one_line_warning(tmp_path, caplog):
-    with caplog.at_level(logging.WARNING, logger="swarm_relnav.config"):
-        sc = _load(tmp_path, BASE + "assoc_min_std_m = 0.7\n" + UAV, "old.toml")
-    assert sc.ugvs[0].scanner.detector.state_min_std_m == 0.7
-    (rec,) = caplog.records
-    assert rec.getMessage() == ("old.toml: ugv[0].scanner.assoc_min_std_m: deprecated key, now "
-                                "ugv[0].scanner.detector.state_min_std_m; read as that")
-    with pytest.raises(ConfigError, match=r"old.toml: ugv\[0\].scanner.assoc_min_std_m: given "
-                                          r"twice, also as detector.state_min_std_m"):
-        _load(tmp_path, BASE + "assoc_min_std_m = 0.7\n[ugv.scanner.detector]\n"
-              "state_min_std_m = 0.7\n" + UAV, "old.toml")
-
-
 MAVLINK = """
 [uav.mavlink]
 url = "udpout:127.0.0.1:14540"
@@ -145,6 +97,9 @@ def _tables():
                                      "bias_m": 0.3})
     extra["radio"]["schedule"]["period_s"] = 20.0
     extra["ugv"][0]["scanner"]["beam"] = {"exact": True}
+    extra["world"]["clutter"] = [{"centre_n_m": [5.0, 5.0, -0.5], "size_m": [1.0, 1.0, 1.0],
+                                  "yaw_deg": 30.0}]
+    extra["imu"] = {"model": "adis16488", "rate_hz": 200.0}
     out.append(("full.toml", extra))
     return out
 
@@ -152,78 +107,53 @@ def _tables():
 TABLES = _tables()
 
 
-def _walk(table, path=()):
-    """(path, value) of every key, tables and arrays of tables entered."""
-    for k, v in table.items():
-        yield path + (k,), v
-        if isinstance(v, dict):
-            yield from _walk(v, path + (k,))
-        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-            for i, x in enumerate(v):
-                yield from _walk(x, path + (k, i))
+#: A value of another TOML type, by the type of the value it replaces.
+_WRONG = {bool: "yes", int: "twelve", float: "twelve", str: 12.5, list: "a list", dict: 3}
 
 
-def _dotted(path):
-    out = ""
-    for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
-    return out
-
-
-def _set(table, path, value):
-    out = copy.deepcopy(table)
-    t = out
-    for p in path[:-1]:
-        t = t[p]
-    t[path[-1]] = value
-    return out
-
-
-def _wrong(v):
-    if isinstance(v, bool):
-        return "yes"
-    if isinstance(v, int | float):
-        return "twelve"
-    if isinstance(v, str):
-        return 12.5
-    if isinstance(v, list):
-        return "a list"
-    return 3
-
-
-def _first(path):
-    """True for a path through the first entry of every array of tables (one of each kind)."""
-    return all(p == 0 for p in path if isinstance(p, int))
+def _mutations(table, make, dotted="", entries=False):
+    """(dotted key, a copy of ``table`` with ``make(value)`` there) for every key (``make``
+    returning None: leave the key out), through every sub-table and the first entry of each
+    array of tables (with ``entries``, that entry itself is a key too)."""
+    for key, value in table.items():
+        here = f"{dotted}.{key}" if dotted else key
+        changed = make(value)
+        if changed is not None:
+            yield here, {**table, key: changed}
+        if isinstance(value, dict):
+            for d, t in _mutations(value, make, here, entries):
+                yield d, {**table, key: t}
+        elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
+            first = [(f"{here}[0]", make(value[0]))] if entries else []
+            first += list(_mutations(value[0], make, f"{here}[0]", entries))
+            for d, t in first:
+                if t is not None:
+                    yield d, {**table, key: [t, *value[1:]]}
 
 
 FULL = dict(TABLES)["full.toml"]
-_TABLE_PATHS = [(f, ()) for f, _ in TABLES] + [
-    ("full.toml", p) for p, v in _walk(FULL) if isinstance(v, dict) and _first(p)]
+_UNKNOWN = [(f, "bogus_m", {**t, "bogus_m": 1.0}) for f, t in TABLES] + [
+    ("full.toml", f"{d}.bogus_m", t) for d, t in _mutations(
+        FULL, lambda v: {**v, "bogus_m": 1.0} if isinstance(v, dict) else None, entries=True)]
 
 
-@pytest.mark.parametrize("file, path", _TABLE_PATHS,
-                         ids=[f"{f}:{_dotted(p) or 'top'}" for f, p in _TABLE_PATHS])
-def test_an_unknown_key_in_any_table_names_file_and_key(file, path):
-    table = dict(TABLES)[file]
+@pytest.mark.parametrize("file, dotted, table", _UNKNOWN,
+                         ids=[f"{f}:{d}" for f, d, _ in _UNKNOWN])
+def test_an_unknown_key_in_any_table_names_file_and_key(file, dotted, table):
     with pytest.raises(ConfigError) as exc:
-        scenario_from_table(_set(table, path + ("bogus_m",), 1.0), file)
-    assert str(exc.value).startswith(f"{file}: {_dotted(path + ('bogus_m',))}: unknown key"), \
-        str(exc.value)
+        scenario_from_table(table, file)
+    assert str(exc.value).startswith(f"{file}: {dotted}: unknown key"), str(exc.value)
 
 
-_KEYS = [("full.toml", p) for p, _ in _walk(FULL) if _first(p)]
+_KEYS = list(_mutations(FULL, lambda v: _WRONG[type(v)]))
 
 
-@pytest.mark.parametrize("file, path", _KEYS, ids=[f"{f}:{_dotted(p)}" for f, p in _KEYS])
-def test_a_wrong_type_at_any_key_names_file_and_key(file, path):
-    table = dict(TABLES)[file]
-    v = table
-    for p in path:
-        v = v[p]
+@pytest.mark.parametrize("dotted, table", _KEYS, ids=[d for d, _ in _KEYS])
+def test_a_wrong_type_at_any_key_names_file_and_key(dotted, table):
     with pytest.raises(ConfigError) as exc:
-        scenario_from_table(_set(table, path, _wrong(v)), file)
+        scenario_from_table(table, "full.toml")
     msg = str(exc.value)
-    assert msg.startswith(f"{file}: ") and _dotted(path) in msg, msg
+    assert msg.startswith("full.toml: ") and dotted in msg, msg
 
 
 @pytest.mark.parametrize("file, table", TABLES, ids=[f for f, _ in TABLES])

@@ -1,6 +1,7 @@
 """Scenario files: every built-in loads; bad files fail with one line naming file and key."""
 
 import argparse
+import logging
 import math
 
 import pytest
@@ -146,3 +147,29 @@ def test_the_uav_mavlink_table_loads_and_the_command_line_wins(tmp_path):
         load_scenario(_write(tmp_path, BASE + MAVLINK + "rate = 3\n"))
     with pytest.raises(ConfigError, match=r"bad.toml: uav\[0\].mavlink.url: missing"):
         load_scenario(_write(tmp_path, BASE + "[uav.mavlink]\nrate_hz = 3.0\n"))
+
+
+SCANNER = "[[ugv]]\nid = 'ugv1'\nposition_n_m = [0, 0, -0.3]\n[ugv.scanner]\n"
+
+
+def test_library_tables_follow_the_same_unit_rule(tmp_path):
+    sc = load_scenario(_write(tmp_path, BASE + SCANNER + "phi0_deg = 90.0\n"
+                                               "[ugv.scanner.detector]\nlambda_deg = 5.0\n"))
+    s = sc.ugvs[0].scanner
+    assert s.phi0_rad == 90.0 * DEG and s.detector.lambda_rad == 5.0 * DEG
+    sc = load_scenario(_write(tmp_path, BASE + SCANNER + "[ugv.scanner.detector]\n"
+                                                         "lambda_rad = 0.1\n"))
+    assert sc.ugvs[0].scanner.detector.lambda_rad == 0.1
+
+
+def test_a_renamed_key_still_loads_with_a_one_line_warning(tmp_path, caplog):
+    with caplog.at_level(logging.WARNING, logger="swarm_relnav.config"):
+        sc = load_scenario(_write(tmp_path, BASE + SCANNER + "assoc_min_std_m = 0.7\n"))
+    assert sc.ugvs[0].scanner.detector.state_min_std_m == 0.7
+    (rec,) = caplog.records
+    assert rec.getMessage() == ("bad.toml: ugv[0].scanner.assoc_min_std_m: deprecated key, now "
+                                "ugv[0].scanner.detector.state_min_std_m; read as that")
+    with pytest.raises(ConfigError, match=r"bad.toml: ugv\[0\].scanner.assoc_min_std_m: given "
+                                          r"twice, also as detector.state_min_std_m"):
+        load_scenario(_write(tmp_path, BASE + SCANNER + "assoc_min_std_m = 0.7\n"
+                             "[ugv.scanner.detector]\nstate_min_std_m = 0.7\n"))

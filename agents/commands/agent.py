@@ -15,7 +15,7 @@ agent's own block, errors against the scenario's truth: a UAV's ``uavs``
 block, a UGV's ``ugvs`` block, and the bus counters of its session; and it
 streams its own rows of the sim's trace (`swarm_relnav.sim.trace`) into
 ``DIR/trace-ID/``, flushed when the run ends, at ``duration_s`` or on
-SIGINT/SIGTERM alike.
+SIGINT/SIGTERM alike, and ``DIR/scenario.resolved.toml``, the scenario the run used.
 """
 
 from __future__ import annotations
