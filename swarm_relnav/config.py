@@ -139,7 +139,7 @@ def _coerce(value: Any, tp: Any, where: Where, key: str, default: Any) -> Any:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
-        return _coerce(value, args[0], where, key, default if default is not None else None)
+        return _coerce(value, args[0], where, key, default)
     if tp is Any or tp is dict or origin in (dict, Mapping) or tp is Mapping:
         return value
     if dataclasses.is_dataclass(tp):
@@ -204,7 +204,7 @@ def _apply_aliases(cls: type, table: dict, where: Where) -> dict:
         if old not in table:
             continue
         log.warning("%s: deprecated key, now %s; read as that", where.key(old),
-                    where.key(new).split(": ", 1)[1])
+                    where.sub(new).path)
         value = table.pop(old)
         *tables, leaf = new.split(".")
         t = table

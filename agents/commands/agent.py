@@ -134,11 +134,13 @@ def _check_args(args: argparse.Namespace) -> None:
                               f"not {args.role}")
         from swarm_relnav.mavlink import BridgeConfig
 
-        BridgeConfig(url=args.mavlink, system_id=_system_id(args))  # fail before Zenoh
+        BridgeConfig(**_cli_link(args))  # fail before Zenoh
 
 
-def _system_id(args: argparse.Namespace, default: int = 1) -> int:
-    return default if args.mavlink_system_id is None else args.mavlink_system_id
+def _cli_link(args: argparse.Namespace) -> dict:
+    """The link settings given on the command line (``url``, ``system_id``)."""
+    given = (("url", args.mavlink), ("system_id", args.mavlink_system_id))
+    return {k: v for k, v in given if v is not None}
 
 
 def _uav_link(args: argparse.Namespace, spec) -> BridgeConfig | None:
@@ -146,16 +148,14 @@ def _uav_link(args: argparse.Namespace, spec) -> BridgeConfig | None:
     ``--mavlink`` / ``--mavlink-system-id`` over it (docs/mavlink.md, "Precedence")."""
     from swarm_relnav.mavlink import BridgeConfig
 
-    base = spec.mavlink
-    if base is None and args.mavlink is None:
+    if spec.mavlink is None and args.mavlink is None:
         if args.imu == "mavlink":
             raise ConfigError("--imu mavlink needs --mavlink URL or a [uav.mavlink] table "
                               "(the autopilot's link)")
         return None
-    url = args.mavlink if args.mavlink is not None else base.url
-    if base is None:
-        return BridgeConfig(url=url, system_id=_system_id(args))
-    return dataclasses.replace(base, url=url, system_id=_system_id(args, base.system_id))
+    if spec.mavlink is None:
+        return BridgeConfig(**_cli_link(args))
+    return dataclasses.replace(spec.mavlink, **_cli_link(args))
 
 
 class _Recorder:
@@ -212,7 +212,7 @@ def _make_agent(args, spec, sc: Scenario, world: World, bus: RelnavBus, seed: in
 
         from ..mavlink_imu import MavlinkPose
 
-        bridge = MavlinkBridge(BridgeConfig(url=args.mavlink, system_id=_system_id(args),
+        bridge = MavlinkBridge(BridgeConfig(**_cli_link(args),
                                             epoch_unix_s=clock.epoch_unix_s,
                                             pose_source=args.pose, origin_lla=sc.origin_lla),
                                clock_s=clock.now).start()
