@@ -90,12 +90,14 @@ def param(default: Any = dataclasses.MISSING, *, default_factory: Any = dataclas
           agent_id: bool = False) -> Any:
     """A dataclass field with bounds that `read_config` checks and names in its errors.
 
+    Its numbers must be finite (a field without `param` leaves that to the class).
     ``above``: every number (each entry of a list) > above; ``min_value`` / ``max_value``:
     >= / <=; ``choices``: the allowed strings; ``agent_id``: matches ``[A-Za-z0-9_-]{1,32}``.
     """
     rules = {k: v for k, v in (("above", above), ("min", min_value), ("max", max_value),
                                ("choices", choices), ("agent_id", agent_id or None))
              if v is not None}
+    rules["finite"] = True
     return dataclasses.field(default=default, default_factory=default_factory, metadata=rules)
 
 
@@ -181,6 +183,8 @@ def _coerce(value: Any, tp: Any, where: Where, key: str, default: Any) -> Any:
 def _check_rules(value: Any, rules: Mapping[str, Any], where: Where, key: str) -> None:
     numbers = [v for v in (value if isinstance(value, tuple) else (value,)) if _is_number(v)]
     for x in numbers:
+        if "finite" in rules and not math.isfinite(x):
+            raise ConfigError(f"{where.key(key)}: expected a finite number, got {value!r}")
         if "above" in rules and not x > rules["above"]:
             raise ConfigError(f"{where.key(key)}: expected a number > {rules['above']}, "
                               f"got {value!r}")

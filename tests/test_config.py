@@ -32,7 +32,7 @@ DEG = math.pi / 180.0
 class Units:
     angle_rad: float = 0.0
     rate_rad_s: float = 0.0
-    length_m: float = 0.0
+    length_m: float = param(0.0)
     delay_s: float = 0.0
     angles_rad: tuple[float, float] = (0.0, 0.0)
     lat_deg: float = 0.0          # a field named in degrees stays in degrees
@@ -59,6 +59,7 @@ def test_every_unit_suffix_converts_to_si():
     ({"angles_rad": 1.0}, "u.toml: t.angles_rad: expected a list"),
     ({"count": 2.0}, "u.toml: t.count: expected an integer, got 2.0"),
     ({"count": 0}, "u.toml: t.count: expected a number >= 1"),
+    ({"length_m": math.inf}, "u.toml: t.length_m: expected a finite number, got inf"),
     ({"mode": "c"}, "u.toml: t.mode: expected one of a, b; got 'c'"),
     ({"mode": 3}, "u.toml: t.mode: expected a string, got 3"),
     ({"on": "yes"}, "u.toml: t.on: expected true or false, got 'yes'"),
