@@ -33,7 +33,6 @@ from swarm_relnav.crossing import CrossingConfig
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.laser import BeamModel
 from swarm_relnav.laser.detect import DetectorConfig
-from swarm_relnav.mavlink import BridgeConfig
 from swarm_relnav.radio import LeapfrogSchedule, MultilatConfig, RadioFault, RangingConfig
 
 __all__ = [
@@ -140,7 +139,9 @@ class UavSpec:
     state_rate_hz: float = param(10.0, above=0.0)
     size_m: tuple[float, float, float] = param((0.6, 0.6, 0.25), above=0.0)
     takeoff_s: float = param(10.0, min_value=0.0)  # on the ground (zero-velocity updates) before
-    mavlink: BridgeConfig | None = None  # `agent uav`'s autopilot link; `--mavlink URL` wins
+    # `agent uav`'s autopilot link, a `swarm_relnav.mavlink.BridgeConfig` or None;
+    # `--mavlink URL` wins (read only when the table is there: pymavlink loads slowly)
+    mavlink: object = None
 
 
 @dataclass(frozen=True)
@@ -355,13 +356,18 @@ def _uav(t: Mapping, where: Where, imu: _Imu) -> UavSpec:
     path = asdict(read_config(OrbitPath, t.pop("path"), where.sub("path")))
     own_imu = read_config(_Imu, t.pop("imu", {}), where.sub("imu"), defaults=imu)
     aiding = AidingConfig.from_mapping(t.pop("aiding", {}), where.sub("aiding"))
+    mavlink = None
+    if "mavlink" in t:
+        from swarm_relnav.mavlink import BridgeConfig
+
+        mavlink = BridgeConfig.from_mapping(t.pop("mavlink"), where.sub("mavlink"))
     for key in ("init_att_std_deg", "init_att_std_rad"):
         v = t.get(key)
         if isinstance(v, int | float) and not isinstance(v, bool):
             t[key] = [v] * 3
     return read_config(UavSpec, t, where, given={
         "path": path, "imu_model": own_imu.model, "imu_rate_hz": own_imu.rate_hz,
-        "aiding": aiding})
+        "aiding": aiding, "mavlink": mavlink})
 
 
 def scenario_table(sc: Scenario) -> dict[str, Any]:
