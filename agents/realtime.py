@@ -5,7 +5,7 @@ of a run shares ``epoch_unix_s`` (the UNIX time of swarm t = 0) and the speed
 factor, so ``t`` in every message means the same instant everywhere.
 
 Epoch agreement (key ``relnav/SWARM/epoch``, a Zenoh queryable, JSON reply
-``{"epoch_unix_s": float, "src": id}``):
+``{"epoch_unix_s": float, "src": id, "scenario_sha256": hex}``):
 
 1. ``--epoch`` given: use it.
 2. Otherwise query the key (all replies, no consolidation), again every
@@ -13,6 +13,12 @@ Epoch agreement (key ``relnav/SWARM/epoch``, a Zenoh queryable, JSON reply
 3. Nobody answered: this agent opens the run. It offers ``now + start_in_s``,
    waits ``settle_s`` and queries once more; if another agent started at the
    same moment, both see both offers and adopt the earlier.
+
+An agent that joins compares the ``scenario_sha256`` of every reply (the
+digest of the resolved scenario, `agents.overrides.scenario_digest`) with its
+own and refuses to run (`ScenarioMismatchError`) if one differs: the agents of
+one run load the same file with the same ``--set`` overrides. (With
+``--epoch`` given nobody is asked, so nothing is compared.)
 
 Every agent then answers queries with the epoch it adopted, so a late
 starter finds it even after the first agent has gone. There is no ``put``:
@@ -44,11 +50,15 @@ from swarm_relnav.bus import swarm_keyexpr
 from swarm_relnav.errors import ConfigError
 
 __all__ = ["SwarmClock", "EpochService", "Agreement", "epoch_key", "query_epochs",
-           "agree_epoch", "RealtimeLoop", "LoopStats"]
+           "agree_epoch", "RealtimeLoop", "LoopStats", "ScenarioMismatchError"]
 
 log = logging.getLogger(__name__)
 
 _QUERY_PERIOD_S = 0.25
+
+
+class ScenarioMismatchError(ConfigError):
+    """Another agent of the run answered with a different resolved scenario."""
 
 
 def epoch_key(swarm: str) -> str:
@@ -91,10 +101,11 @@ class EpochService:
     """
 
     def __init__(self, session: zenoh.Session, swarm: str, agent_id: str,
-                 epoch_unix_s: float) -> None:
+                 epoch_unix_s: float, scenario_sha256: str | None = None) -> None:
         self.key = epoch_key(swarm)
         self.agent_id = agent_id
         self.epoch_unix_s = epoch_unix_s
+        self.scenario_sha256 = scenario_sha256
         self.answered = 0
         self._queryable = session.declare_queryable(self.key)
         self._stop = threading.Event()
@@ -108,7 +119,8 @@ class EpochService:
                 if self._stop.wait(0.02):
                     return
                 continue
-            payload = json.dumps({"epoch_unix_s": self.epoch_unix_s, "src": self.agent_id})
+            payload = json.dumps({"epoch_unix_s": self.epoch_unix_s, "src": self.agent_id,
+                                  "scenario_sha256": self.scenario_sha256})
             try:
                 query.reply(self.key, payload)
                 self.answered += 1
@@ -126,6 +138,12 @@ class EpochService:
 def query_epochs(session: zenoh.Session, swarm: str, timeout_s: float = 1.0
                  ) -> list[tuple[float, str]]:
     """Every (epoch_unix_s, src) offered on ``relnav/SWARM/epoch``; malformed replies skipped."""
+    return [(epoch, src) for epoch, src, _ in _offers(session, swarm, timeout_s)]
+
+
+def _offers(session: zenoh.Session, swarm: str, timeout_s: float
+            ) -> list[tuple[float, str, str | None]]:
+    """(epoch_unix_s, src, scenario_sha256 or None) of every well-formed reply."""
     out = []
     replies = session.get(epoch_key(swarm), timeout=timeout_s,
                           consolidation=zenoh.ConsolidationMode.NONE)
@@ -135,12 +153,27 @@ def query_epochs(session: zenoh.Session, swarm: str, timeout_s: float = 1.0
         try:
             doc = json.loads(reply.ok.payload.to_string())
             epoch, src = float(doc["epoch_unix_s"]), str(doc["src"])
-        except (ValueError, KeyError, TypeError) as exc:
+            digest = doc.get("scenario_sha256")
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
             log.warning("ignoring malformed epoch reply on %s: %s", reply.ok.key_expr, exc)
             continue
         if math.isfinite(epoch):
-            out.append((epoch, src))
+            out.append((epoch, src, digest if isinstance(digest, str) else None))
     return out
+
+
+def _checked(offers: list[tuple[float, str, str | None]], agent_id: str,
+             scenario_sha256: str | None) -> list[tuple[float, str]]:
+    """The (epoch, src) offers, after refusing any with another scenario digest."""
+    if scenario_sha256 is not None:
+        for _, src, digest in offers:
+            if digest != scenario_sha256:
+                theirs = "none" if digest is None else digest[:12]
+                raise ScenarioMismatchError(
+                    f"{agent_id}: agent {src} runs another resolved scenario (digest {theirs}, "
+                    f"this agent {scenario_sha256[:12]}): every process of a run needs the "
+                    "same scenario file and --set overrides")
+    return [(epoch, src) for epoch, src, _ in offers]
 
 
 @dataclass(frozen=True)
@@ -153,34 +186,41 @@ class Agreement:
 
 def agree_epoch(session: zenoh.Session, swarm: str, agent_id: str, *,
                 given: float | None = None, wait_s: float = 1.0, start_in_s: float = 0.0,
-                settle_s: float = 0.5, stop: threading.Event | None = None
-                ) -> tuple[Agreement, EpochService] | None:
+                settle_s: float = 0.5, stop: threading.Event | None = None,
+                scenario_sha256: str | None = None) -> tuple[Agreement, EpochService] | None:
     """Agree on the swarm epoch (module docstring); None if ``stop`` was set meanwhile.
 
-    Returns the agreement and the started `EpochService` (close it on exit).
+    Returns the agreement and the started `EpochService` (close it on exit). With
+    ``scenario_sha256``, a reply carrying another digest raises `ScenarioMismatchError`.
     """
     stop = stop or threading.Event()
     if given is not None:
-        return Agreement(float(given), "given"), EpochService(session, swarm, agent_id, given)
+        return Agreement(float(given), "given"), EpochService(session, swarm, agent_id, given,
+                                                              scenario_sha256)
     deadline = time.monotonic() + wait_s
     log.info("%s: asking for the swarm epoch on %s", agent_id, epoch_key(swarm))
     while True:
-        offers = query_epochs(session, swarm, timeout_s=max(0.1, wait_s))
+        offers = _checked(_offers(session, swarm, max(0.1, wait_s)), agent_id, scenario_sha256)
         if offers:
             epoch, src = min(offers)
             return (Agreement(epoch, f"adopted from {src}"),
-                    EpochService(session, swarm, agent_id, epoch))
+                    EpochService(session, swarm, agent_id, epoch, scenario_sha256))
         if time.monotonic() >= deadline:
             break
         if stop.wait(_QUERY_PERIOD_S):
             return None
     mine = time.time() + start_in_s
     log.info("%s: no answer in %.1f s; offering epoch %.3f", agent_id, wait_s, mine)
-    service = EpochService(session, swarm, agent_id, mine)
+    service = EpochService(session, swarm, agent_id, mine, scenario_sha256)
     if stop.wait(settle_s):
         service.close()
         return None
-    offers = [o for o in query_epochs(session, swarm, timeout_s=max(0.1, wait_s)) if o[0] < mine]
+    try:
+        offers = _checked(_offers(session, swarm, max(0.1, wait_s)), agent_id, scenario_sha256)
+    except ScenarioMismatchError:
+        service.close()
+        raise
+    offers = [o for o in offers if o[0] < mine]
     if not offers:
         return Agreement(mine, "opened the run"), service
     epoch, src = min(offers)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -22,6 +23,7 @@ from swarm_relnav.errors import ConfigError
 from swarm_relnav.wire import valid_id
 
 from .config_reader import Table
+from .overrides import Override, apply_overrides
 
 __all__ = [
     "BUILTIN", "Scenario", "UavSpec", "UgvSpec", "BeaconSpec", "ScannerSpec", "BoxSpec",
@@ -160,8 +162,12 @@ def resolve_scenario(name_or_path: str) -> Path:
     return path
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    """Read and validate a scenario (see the module docstring)."""
+def load_scenario(name_or_path: str, overrides: Iterable[Override] = ()) -> Scenario:
+    """Read and validate a scenario (see the module docstring).
+
+    ``overrides`` (`agents.overrides.Override`, e.g. from ``--set``) are applied to
+    the file's mapping before it is validated.
+    """
     path = resolve_scenario(name_or_path)
     fname = path.name
     try:
@@ -170,6 +176,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ConfigError(f"{fname}: not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{fname}: cannot read: {exc}") from None
+    data = apply_overrides(data, overrides)
     top = Table(data, fname)
     sc = _parse(top, fname, str(path))
     top.done()

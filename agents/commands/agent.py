@@ -41,6 +41,7 @@ from swarm_relnav.sim.metrics import (
 from swarm_relnav.sim.trace import TraceWriter
 
 from ..beacon import BeaconAgent
+from ..overrides import overrides_from_args, scenario_digest
 from ..realtime import LoopStats, RealtimeLoop, SwarmClock, agree_epoch
 from ..scenario import BUILTIN, Scenario, load_scenario
 from ..scoring import sample_uav, score_fixes
@@ -71,6 +72,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"scenario file or built-in name ({', '.join(BUILTIN)}); "
                         "every process of a run must load the same one")
     p.add_argument("--id", required=True, metavar="ID", help="the agent's id in the scenario")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (dotted path, TOML value); every process of "
+                        "a run must give the same (checked when it joins); repeatable")
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="swarm seconds per wall second (default 1: real time)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's); "
@@ -238,7 +242,7 @@ def _write_metrics(out: Path, sc: Scenario, seed: int, st: LoopStats, rec: _Reco
 
 def run(args: argparse.Namespace) -> int:
     _check_args(args)
-    sc = load_scenario(args.scenario)
+    sc = load_scenario(args.scenario, overrides_from_args(args.set))
     spec = _spec(sc, args.role, args.id)
     seed = sc.seed if args.seed is None else args.seed
     conf = config_from_args(args)
@@ -249,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
         world = World(sc, seed)
         bus = RelnavBus.open(conf, sc.swarm)
         agreed = agree_epoch(bus.session, sc.swarm, args.id, given=args.epoch,
-                             start_in_s=args.start_in, stop=stop)
+                             start_in_s=args.start_in, stop=stop,
+                             scenario_sha256=scenario_digest(sc))
         if agreed is None:
             print(f"agent {args.id} stopped before the swarm started", flush=True)
             return 0

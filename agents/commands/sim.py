@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from swarm_relnav.sim.metrics import write_metrics
+from swarm_relnav.sim.metrics import build_series, write_metrics, write_series
 from swarm_relnav.sim.progress import Progress
 from swarm_relnav.sim.summary import summary_table
 
+from ..overrides import overrides_from_args
 from ..runner import SwarmRunner
 from ..scenario import BUILTIN, load_scenario
 
@@ -24,13 +25,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated duration in s (default: the scenario's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (dotted path, TOML value), e.g. "
+                        "radio.ranging.sigma_m=0.1; repeatable")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-trace", action="store_true",
                    help="write no trace CSV files (and so no plots)")
 
 
 def run(args: argparse.Namespace) -> int:
-    sc = load_scenario(args.scenario)
+    sc = load_scenario(args.scenario, overrides_from_args(args.set))
     if args.duration is not None:
         sc = sc.with_duration(args.duration)
     seed = sc.seed if args.seed is None else args.seed
@@ -38,10 +42,12 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f"swarm-relnav sim: {sc.name} (seed {seed}, {sc.duration_s:g} s simulated) -> {out}/")
     with Progress(sc.duration_s) as progress:
-        result = SwarmRunner(sc, seed, out, trace=not args.no_trace, progress=progress).run()
+        runner = SwarmRunner(sc, seed, out, trace=not args.no_trace, progress=progress)
+        result = runner.run()
     write_metrics(out / "metrics.json", result.metrics)
+    write_series(out / "series.json", build_series(runner.uav_metrics))
     print(summary_table(result.metrics, paper=sc.paper_comparison))
-    written = [out / "metrics.json"]
+    written = [out / "metrics.json", out / "series.json"]
     if not args.no_plots and not args.no_trace:
         from swarm_relnav.sim.plots import make_plots
         from swarm_relnav.sim.trace import read_trace

@@ -1,7 +1,9 @@
 """Online run metrics and the ``metrics.json`` document (DESIGN.md section 5.2).
 
 Every accumulator keeps O(1) state per UAV/UGV (running sums, maxima, last
-values); only a UAV's ``aiding_timeline`` grows, by one entry per mode change.
+values); only a UAV's ``aiding_timeline`` grows, by one entry per mode change,
+and its series (NEES and 3D error on a `SERIES_PERIOD_S` grid, ``series.json``),
+by one entry per second of flight.
 Errors are against simulated truth, positions in the n frame (NED), m.
 
 The document is built in schema order with agent ids and extra keys sorted,
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+from array import array
 import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -42,6 +45,10 @@ __all__ = [
     "write_metrics",
     "validate_metrics",
     "reproducible_view",
+    "SERIES_SCHEMA",
+    "SERIES_PERIOD_S",
+    "build_series",
+    "write_series",
 ]
 
 SCHEMA = "swarm-relnav/metrics/1"
@@ -54,6 +61,9 @@ NO_AIDING = "none"
 #: Top-level and ``bus`` keys measured on the wall clock (vary between runs of one seed).
 WALL_CLOCK_KEYS = ("wall_s", "realtime_factor", "setup_s", "bus.latency_p50_ms",
                    "bus.latency_p99_ms")
+SERIES_SCHEMA = "swarm-relnav/series/1"
+#: Grid of the per-UAV series (`UavMetrics.series`), s.
+SERIES_PERIOD_S = 1.0
 
 
 class MetricsSchemaError(InputError):
@@ -123,6 +133,11 @@ class UavMetrics:
         self._ins_final_alt = math.nan
         self._rejected = 0
         self._resets = 0
+        # The series as packed arrays (20 bytes per grid point): grid index, NEES, 3D error (m).
+        self._series_k = array("i")
+        self._series_nees = array("d")
+        self._series_err = array("d")
+        self._next_grid_k = 0
 
     @staticmethod
     def _check_mode(mode: str) -> None:
@@ -155,6 +170,12 @@ class UavMetrics:
         self._max_pos = max(self._max_pos, err)
         self._final_pos = err
         self._n_in95 += nees <= CHI2_3DOF_95
+        k = math.floor(t_s / SERIES_PERIOD_S + 1e-6)
+        if k >= self._next_grid_k:
+            self._series_k.append(k)
+            self._series_nees.append(nees)
+            self._series_err.append(err)
+            self._next_grid_k = k + 1
         if p_ins_n is not None:
             e_ins = [a - b for a, b in zip(_vec3("p_ins_n", p_ins_n), p_true, strict=True)]
             self._ins_final_pos = math.hypot(*e_ins)
@@ -182,6 +203,15 @@ class UavMetrics:
         self._check_mode(mode)
         if mode != self._timeline[-1][1]:
             self._timeline.append([float(t_s), mode])
+
+    def series(self) -> dict:
+        """NEES and 3D error on the `SERIES_PERIOD_S` grid: for each grid time ``k P`` the
+        first sample at or after it (within 1 µs), tagged with ``k P``.
+
+        Returns ``{"t_s": [...], "nees_pos": [...], "pos_err_m": [...]}`` (s, -, m).
+        """
+        return {"t_s": [k * SERIES_PERIOD_S for k in self._series_k],
+                "nees_pos": self._series_nees.tolist(), "pos_err_m": self._series_err.tolist()}
 
     def to_dict(self) -> dict:
         """The UAV block of metrics.json, in schema order."""
@@ -389,6 +419,22 @@ def write_metrics(path: str | Path, doc: Mapping) -> Path:
     validate_metrics(doc)
     path = Path(path)
     text = json.dumps(doc, indent=2, allow_nan=False, ensure_ascii=True) + "\n"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="ascii")
+    os.replace(tmp, path)
+    return path
+
+
+def build_series(uavs: Mapping[str, UavMetrics]) -> dict:
+    """The ``series.json`` document (schema ``swarm-relnav/series/1``): each UAV's `series`."""
+    return {"schema": SERIES_SCHEMA, "period_s": SERIES_PERIOD_S,
+            "uavs": {k: uavs[k].series() for k in sorted(uavs)}}
+
+
+def write_series(path: str | Path, doc: Mapping) -> Path:
+    """Write a `build_series` document as compact JSON (temporary name, then renamed)."""
+    path = Path(path)
+    text = json.dumps(_finite(doc), separators=(",", ":"), allow_nan=False) + "\n"
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text, encoding="ascii")
     os.replace(tmp, path)
