@@ -67,9 +67,11 @@ def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
     max 3.0 m, NEES 0.40): its large horizontal turn-on bias (47 mg) left a 1 mg
     vertical bias error after the yaw turn that the filter believed known to 0.08 mg.
     """
+    from agents.campaign import run_seeds
+
     rows = []
-    for seed in range(1, 11):
-        doc = _run(tmp_path / str(seed), duration=60.0, seed=seed)
+    for seed, doc in zip(range(1, 11), run_seeds("paper_circle", range(1, 11), tmp_path,
+                                                 duration_s=60.0), strict=True):
         u = doc["uavs"]["uav1"]
         rows.append((u["pos_err_rms_m"], u["pos_err_max_m"], u["nees_pos_in95_frac"]))
         print(seed, rows[-1], u["ins_only_pos_err_final_m"])
@@ -83,8 +85,10 @@ def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
 @pytest.mark.slow
 def test_turret_tracking_gives_steady_fixes_and_beats_the_fixed_plane(tmp_path):
     """Issue 8: fixes at >= 5 Hz and 3D RMS <= 0.2 m with the tracking turret."""
-    for seed in (1, 2):
-        doc = _run(tmp_path / str(seed), name="turret_tracking", duration=60.0, seed=seed)
+    from agents.campaign import run_seeds
+
+    for seed, doc in zip((1, 2), run_seeds("turret_tracking", (1, 2), tmp_path, duration_s=60.0),
+                         strict=True):
         u = doc["uavs"]["uav1"]
         rate_hz = doc["ugvs"]["ugv1"]["fixes_published"] / 60.0
         print(seed, u["pos_err_rms_m"], u["pos_err_max_m"], rate_hz)

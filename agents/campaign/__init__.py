@@ -7,11 +7,11 @@ the plan on an engine (`LocalEngine`: worker processes on this machine;
 writes ``runs.csv``, the summary table and the plots from the run folders.
 """
 
-from .coordinator import CampaignResult, run_campaign
+from .coordinator import CampaignResult, run_campaign, run_seeds
 from .engines import DaskEngine, LocalEngine, execute_run
 from .folder import CAMPAIGN_SCHEMA, CampaignFolder
 from .plan import CampaignPlan, RunTask, SweepPoint, build_plan, parse_seeds
 
 __all__ = ["CAMPAIGN_SCHEMA", "CampaignFolder", "CampaignPlan", "CampaignResult", "DaskEngine",
            "LocalEngine", "RunTask", "SweepPoint", "build_plan", "execute_run", "parse_seeds",
-           "run_campaign"]
+           "run_campaign", "run_seeds"]

@@ -10,6 +10,7 @@ flight are ended and left to the next resume, and every finished run stays.
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 import time
@@ -17,11 +18,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from swarm_relnav.errors import RelnavError
+
+from .engines import LocalEngine
 from .folder import CAMPAIGN_SCHEMA, CampaignFolder, source_identity, write_json
-from .plan import CampaignPlan
+from .plan import CampaignPlan, build_plan
 from .progress import CampaignProgress
 
-__all__ = ["CampaignResult", "run_campaign"]
+__all__ = ["CampaignResult", "run_campaign", "run_seeds"]
 
 _WRITE_EVERY_S = 2.0
 
@@ -42,6 +46,15 @@ class CampaignResult:
     @property
     def ok(self) -> int:
         return sum(r["status"] == "ok" for r in self.status.values())
+
+
+def _overhead_s(outcome: dict, t_record: float) -> float | None:
+    """What the campaign added to a run, s: the engine's slot beyond the run, and writing
+    its folder; None if the engine does not time slots or the run has no time."""
+    slot_s, run_s = outcome.get("slot_s"), outcome.get("run_s")
+    if slot_s is None or run_s is None:
+        return None
+    return round(slot_s - run_s + time.perf_counter() - t_record, 4)
 
 
 def _document(folder: CampaignFolder, plan: CampaignPlan, command: Sequence[str], engine: dict,
@@ -76,7 +89,7 @@ def run_campaign(plan: CampaignPlan, out: str | Path, engine, command: Sequence[
         done = resumed and folder.completed(t)
         status[t.name] = {"run": t.name, "point": t.point, "seed": t.seed,
                           "status": "ok" if done else "pending", "reused": done,
-                          "error": None, "run_s": None, "host": None}
+                          "error": None, "run_s": None, "overhead_s": None, "host": None}
         if not done:
             todo.append(t)
     desc = engine.describe()
@@ -91,9 +104,11 @@ def run_campaign(plan: CampaignPlan, out: str | Path, engine, command: Sequence[
     last_write = time.monotonic()
     try:
         for task, outcome in engine.results(todo, stop):
+            t_record = time.perf_counter()
             state = folder.record(task, outcome, plan.points[task.point].raw)
             status[task.name].update(status=state, error=outcome.get("error"),
-                                     run_s=outcome.get("run_s"), host=outcome.get("host"))
+                                     run_s=outcome.get("run_s"), host=outcome.get("host"),
+                                     overhead_s=_overhead_s(outcome, t_record))
             bar.update(state == "ok")
             if time.monotonic() - last_write >= _WRITE_EVERY_S:
                 write_json(folder.campaign_json, _document(
@@ -110,3 +125,16 @@ def run_campaign(plan: CampaignPlan, out: str | Path, engine, command: Sequence[
             folder, plan, command, desc, status, "interrupted" if interrupted else "complete",
             wall))
     return CampaignResult(folder, status, interrupted, wall)
+
+
+def run_seeds(scenario: str, seeds: Sequence[int], out: str | Path, *,
+              duration_s: float | None = None, sets=(), jobs: int = 2) -> list[dict]:
+    """The metrics.json documents of ``scenario`` run once per seed (in seed order) by a
+    local campaign in ``out``; raises `RelnavError` if a run failed."""
+    plan = build_plan(scenario, tuple(sets), (), tuple(seeds), duration_s)
+    result = run_campaign(plan, out, LocalEngine(jobs), progress=False)
+    bad = [f"{r['run']}: {r['error']}" for r in result.status.values() if r["status"] != "ok"]
+    if bad:
+        raise RelnavError("campaign runs did not finish: " + "; ".join(bad))
+    return [json.loads((result.folder.run_dir(t) / "metrics.json").read_text(encoding="utf-8"))
+            for t in plan.tasks]

@@ -6,8 +6,11 @@ finish, in any order, until every task is done or ``stop`` is set. An outcome
 is a plain dict: ``metrics`` (the metrics.json document) and ``series``
 (series.json) of a run that finished, else ``error`` (one line) and
 ``traceback``; always ``run_s`` (wall time of the run in its worker, s) and
-``host``. The run itself writes nothing: the coordinator writes the run folder,
-so a cluster's workers need no shared file system.
+``host``; from `LocalEngine` also ``slot_s``, the wall time from starting the
+run's process to holding its outcome (s), so ``slot_s - run_s`` is what the
+engine added (the fork, handing the task over and the outcome back). The run
+itself writes nothing: the coordinator writes the run folder, so a cluster's
+workers need no shared file system.
 
 `LocalEngine` starts every run in a fresh process (the ``forkserver`` start
 method, modules preloaded once, so a run costs a fork rather than an
@@ -71,7 +74,11 @@ def execute_run(task: RunTask) -> dict:
 def _child_main(run_fn: RunFn, task: RunTask, conn) -> None:
     # The coordinator handles Ctrl-C (it reaches the whole process group) and ends the runs.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    conn.send(run_fn(task))
+    try:
+        outcome = run_fn(task)
+    except Exception as exc:
+        outcome = failure(f"{type(exc).__name__}: {exc}", traceback.format_exc())
+    conn.send(outcome)
     conn.close()
 
 
@@ -90,7 +97,9 @@ class LocalEngine:
         self.jobs = jobs
         self.run_fn = run_fn
         self._ctx = multiprocessing.get_context("forkserver")
-        self._ctx.set_forkserver_preload(["agents.runner", __name__])
+        # A child re-runs a main script (the console script imports agents.cli): preloaded,
+        # its imports cost nothing.
+        self._ctx.set_forkserver_preload(["agents.runner", "agents.cli", __name__])
 
     def describe(self) -> dict:
         return {"engine": "local", "jobs": self.jobs}
@@ -101,7 +110,7 @@ class LocalEngine:
     def results(self, tasks: Iterable[RunTask], stop: threading.Event
                 ) -> Iterator[tuple[RunTask, dict]]:
         pending = deque(tasks)
-        running: dict = {}          # connection -> (process, task)
+        running: dict = {}          # connection -> (process, task, start time)
         try:
             while pending or running:
                 while pending and len(running) < self.jobs and not stop.is_set():
@@ -109,18 +118,21 @@ class LocalEngine:
                     recv, send = self._ctx.Pipe(duplex=False)
                     proc = self._ctx.Process(target=_child_main, args=(self.run_fn, task, send),
                                              name=f"run-{task.name}", daemon=True)
+                    t_start = time.perf_counter()
                     proc.start()
                     send.close()
-                    running[recv] = (proc, task)
+                    running[recv] = (proc, task, t_start)
                 if stop.is_set():
                     return
-                by_sentinel = {p.sentinel: c for c, (p, _) in running.items()}
+                by_sentinel = {p.sentinel: c for c, (p, _, _) in running.items()}
                 ready = multiprocessing.connection.wait([*running, *by_sentinel], _POLL_S)
                 for conn in {by_sentinel.get(r, r) for r in ready}:
-                    proc, task = running.pop(conn)
-                    yield task, self._collect(conn, proc)
+                    proc, task, t_start = running.pop(conn)
+                    outcome = self._collect(conn, proc)
+                    outcome["slot_s"] = time.perf_counter() - t_start
+                    yield task, outcome
         finally:
-            for conn, (proc, _) in running.items():
+            for conn, (proc, _, _) in running.items():
                 proc.terminate()
                 proc.join(5.0)
                 conn.close()
