@@ -89,3 +89,28 @@ def test_a_bad_set_is_one_line_before_anything_runs(tmp_path, capsys, command, s
     err = cap.err.strip().splitlines()
     assert len(err) == 1 and named in err[0] and "Traceback" not in cap.err, cap.err
     assert not out.exists()
+
+
+def test_an_agent_with_another_resolved_scenario_refuses_to_join(tcp_port):
+    from agents.realtime import ScenarioMismatchError, agree_epoch
+    from swarm_relnav.bus import RelnavBus, zenoh_config
+
+    mine = scenario_digest(load_scenario("paper_circle"))
+    theirs = scenario_digest(load_scenario("paper_circle", [parse_set("uav.uav1.takeoff_s=8.0")]))
+    a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{tcp_port}"]))
+    b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{tcp_port}"]))
+    services = []
+    try:
+        first, svc = agree_epoch(a.session, "mix", "ugv1", wait_s=0.3, settle_s=0.1,
+                                 scenario_sha256=mine)
+        services.append(svc)
+        with pytest.raises(ScenarioMismatchError, match=f"agent ugv1 .*{mine[:12]}"):
+            agree_epoch(b.session, "mix", "uav1", wait_s=0.3, scenario_sha256=theirs)
+        same, svc = agree_epoch(b.session, "mix", "uav1", wait_s=0.3, scenario_sha256=mine)
+        services.append(svc)
+        assert same.epoch_unix_s == first.epoch_unix_s and same.source == "adopted from ugv1"
+    finally:
+        for svc in services:
+            svc.close()
+        b.close()
+        a.close()
