@@ -11,6 +11,7 @@ flight are ended and left to the next resume, and every finished run stays.
 from __future__ import annotations
 
 import json
+import resource
 import signal
 import threading
 import time
@@ -70,6 +71,8 @@ def _document(folder: CampaignFolder, plan: CampaignPlan, command: Sequence[str]
         "points": [{"point": p.index, "sweep": dict(p.values), "scenario_sha256": p.digest}
                    for p in plan.points],
         "status": state, "wall_s": round(wall_s, 3),
+        "coordinator_peak_rss_mib": round(
+            resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
         "runs_total": len(runs), "runs_ok": sum(r["status"] == "ok" for r in runs),
         "runs_failed": sum(r["status"] == "failed" for r in runs),
         "runs_reused": sum(r["reused"] for r in runs),

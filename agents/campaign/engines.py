@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.connection
+import os
 import signal
 import socket
+import sys
 import threading
 import time
 import traceback
@@ -71,10 +73,19 @@ def execute_run(task: RunTask) -> dict:
                        time.perf_counter() - t0)
 
 
-def _child_main(run_fn: RunFn, task: RunTask, conn) -> None:
+def _agents_dir() -> str:
+    import agents
+
+    return os.path.dirname(os.path.abspath(agents.__file__))
+
+
+def _child_main(run_fn: RunFn, task: RunTask, conn, agents_dir: str) -> None:
     # The coordinator handles Ctrl-C (it reaches the whole process group) and ends the runs.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
+        if _agents_dir() != agents_dir:
+            raise RuntimeError(f"the worker runs agents from {_agents_dir()}, the campaign "
+                               f"from {agents_dir}")
         outcome = run_fn(task)
     except Exception as exc:
         outcome = failure(f"{type(exc).__name__}: {exc}", traceback.format_exc())
@@ -86,6 +97,28 @@ def _death(exitcode: int | None) -> str:
     if exitcode is not None and exitcode < 0:
         return f"worker process died ({signal.Signals(-exitcode).name})"
     return f"worker process exited with code {exitcode} without a result"
+
+
+def _start_forkserver() -> None:
+    """Start the fork server (if not running) with this process's import path.
+
+    The fork server is a fresh interpreter; it imports its preloaded modules before it
+    would apply the ``sys.path`` it is handed, so it gets this process's path through
+    ``PYTHONPATH`` and imports the same code as the coordinator (not, say, another
+    installed copy of the package).
+    """
+    from multiprocessing import forkserver
+
+    saved = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join(os.path.abspath(p or os.curdir)
+                                               for p in sys.path if os.path.isdir(p or os.curdir))
+    try:
+        forkserver.ensure_running()
+    finally:
+        if saved is None:
+            del os.environ["PYTHONPATH"]
+        else:
+            os.environ["PYTHONPATH"] = saved
 
 
 class LocalEngine:
@@ -111,12 +144,15 @@ class LocalEngine:
                 ) -> Iterator[tuple[RunTask, dict]]:
         pending = deque(tasks)
         running: dict = {}          # connection -> (process, task, start time)
+        _start_forkserver()
+        agents_dir = _agents_dir()
         try:
             while pending or running:
                 while pending and len(running) < self.jobs and not stop.is_set():
                     task = pending.popleft()
                     recv, send = self._ctx.Pipe(duplex=False)
-                    proc = self._ctx.Process(target=_child_main, args=(self.run_fn, task, send),
+                    proc = self._ctx.Process(target=_child_main,
+                                             args=(self.run_fn, task, send, agents_dir),
                                              name=f"run-{task.name}", daemon=True)
                     t_start = time.perf_counter()
                     proc.start()
