@@ -49,6 +49,10 @@ RunFn = Callable[[RunTask], dict]
 _POLL_S = 0.2
 
 
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split()) or '(no message)'}"
+
+
 def failure(error: str, tb: str | None = None, run_s: float | None = None) -> dict:
     """The outcome of a run that did not finish."""
     return {"metrics": None, "series": None, "error": error, "traceback": tb, "run_s": run_s,
@@ -68,9 +72,7 @@ def execute_run(task: RunTask) -> dict:
                 "error": None, "traceback": None, "run_s": time.perf_counter() - t0,
                 "host": socket.gethostname()}
     except Exception as exc:
-        msg = " ".join(str(exc).split()) or "(no message)"
-        return failure(f"{type(exc).__name__}: {msg}", traceback.format_exc(),
-                       time.perf_counter() - t0)
+        return failure(_one_line(exc), traceback.format_exc(), time.perf_counter() - t0)
 
 
 def _agents_dir() -> str:
@@ -88,7 +90,7 @@ def _child_main(run_fn: RunFn, task: RunTask, conn, agents_dir: str) -> None:
                                f"from {agents_dir}")
         outcome = run_fn(task)
     except Exception as exc:
-        outcome = failure(f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        outcome = failure(_one_line(exc), traceback.format_exc())
     conn.send(outcome)
     conn.close()
 
@@ -227,7 +229,7 @@ class DaskEngine:
                         outcome = f.result()
                     else:
                         exc = f.exception()
-                        outcome = failure(f"{type(exc).__name__}: {exc}")
+                        outcome = failure(_one_line(exc))
                     f.release()
                     yield futures[f], outcome
         finally:

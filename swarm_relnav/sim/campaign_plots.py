@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import NullFormatter, ScalarFormatter
+from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 from scipy.stats import chi2
 
 __all__ = ["nees_band", "consistency_figure", "sweep_figure"]
@@ -98,6 +98,7 @@ def consistency_figure(path: str | Path, title: str, err_m: np.ndarray, in95: np
                      label=f"average NEES ({100 * inside:.0f} % of epochs inside)")
         ax_nees.axhline(_DOF, color="k", lw=0.6, ls="--", label="expected (3)")
         ax_nees.set_yscale("log")
+        ax_nees.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
         ax_nees.yaxis.set_major_formatter(ScalarFormatter())
         ax_nees.yaxis.set_minor_formatter(NullFormatter())
     ax_nees.set_xlabel("swarm time [s]")
