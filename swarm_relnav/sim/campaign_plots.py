@@ -86,7 +86,7 @@ def consistency_figure(path: str | Path, title: str, err_m: np.ndarray, in95: np
     ax_hist.set_ylabel("runs [count]")
     ax_hist.set_title("NEES within chi2(3) 95 %, per run")
     ax_hist.grid(alpha=0.3)
-    ax_hist.legend(loc="upper left", fontsize=8)
+    ax_hist.legend(loc="best", fontsize=8)
 
     t = np.asarray(t_s, dtype=float)
     if t.size:
@@ -105,7 +105,7 @@ def consistency_figure(path: str | Path, title: str, err_m: np.ndarray, in95: np
     ax_nees.set_ylabel("average 3-dof position NEES [-]")
     ax_nees.set_title("Average NEES over the runs (Bar-Shalom 2001, 5.4)")
     ax_nees.grid(alpha=0.3, which="both")
-    ax_nees.legend(loc="upper right", fontsize=8)
+    ax_nees.legend(loc="best", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, Path(path))
@@ -142,12 +142,14 @@ def sweep_figure(path: str | Path, title: str, key: str, labels: Sequence[str],
             hi.append(q[2] - q[0])
         ax.errorbar(pos, med, yerr=[lo, hi], fmt="o-", capsize=4, color="C0",
                     label="median, 5th-95th percentile")
+        if name == "nees_pos_in95_frac":
+            ax.axhline(0.95, color="k", ls="--", lw=0.8, label="0.95 (consistent)")
         if x is None:
             ax.set_xticks(pos, labels, rotation=20)
         ax.set_xlabel(f"{key} [{x_unit}]")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(loc="best", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, Path(path))

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import json
 import math
-from array import array
 import os
+from array import array
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
