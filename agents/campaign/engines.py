@@ -145,6 +145,8 @@ class LocalEngine:
     def results(self, tasks: Iterable[RunTask], stop: threading.Event
                 ) -> Iterator[tuple[RunTask, dict]]:
         pending = deque(tasks)
+        if not pending:
+            return
         running: dict = {}          # connection -> (process, task, start time)
         _start_forkserver()
         agents_dir = _agents_dir()
