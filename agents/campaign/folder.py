@@ -175,8 +175,11 @@ class CampaignFolder:
             write_metrics(d / "metrics.json", outcome["metrics"])
             write_series(d / "series.json", outcome["series"])
             (d / "error.txt").unlink(missing_ok=True)
-        elif outcome.get("traceback"):
-            (d / "error.txt").write_text(outcome["traceback"], encoding="utf-8")
+        else:
+            for stale in ("metrics.json", "series.json", "error.txt"):
+                (d / stale).unlink(missing_ok=True)
+            if outcome.get("traceback"):
+                (d / "error.txt").write_text(outcome["traceback"], encoding="utf-8")
         point = self.plan.points[task.point]
         write_json(d / "run.json", {
             "schema": RUN_SCHEMA, "run": task.name, "point": task.point, "seed": task.seed,
