@@ -16,10 +16,11 @@ when the scenario loads: the same unit rule for every key (``phi0_deg`` and
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -35,10 +36,13 @@ from swarm_relnav.laser import BeamModel
 from swarm_relnav.laser.detect import DetectorConfig
 from swarm_relnav.radio import LeapfrogSchedule, MultilatConfig, RadioFault, RangingConfig
 
+from .overrides import Override, apply_overrides
+
 __all__ = [
     "BUILTIN", "Scenario", "UavSpec", "UgvSpec", "BeaconSpec", "ScannerSpec", "BoxSpec",
     "RadioSpec", "ScheduleSpec", "OrbitPath", "load_scenario", "resolve_scenario",
-    "read_scenario_file", "scenario_from_table", "scenario_table", "write_resolved_scenario",
+    "read_scenario_file", "scenario_from_table", "scenario_table", "scenario_digest",
+    "write_resolved_scenario",
     "RESOLVED_NAME",
 ]
 
@@ -262,10 +266,14 @@ def read_scenario_file(name_or_path: str) -> tuple[dict, Path]:
         raise ConfigError(f"{path.name}: cannot read: {exc}") from None
 
 
-def load_scenario(name_or_path: str) -> Scenario:
-    """Read and validate a scenario (see the module docstring)."""
+def load_scenario(name_or_path: str, overrides: Iterable[Override] = ()) -> Scenario:
+    """Read and validate a scenario (see the module docstring).
+
+    ``overrides`` (`agents.overrides.Override`, e.g. from ``--set``) are applied to
+    the file's table before it is validated.
+    """
     data, path = read_scenario_file(name_or_path)
-    return scenario_from_table(data, path.name, str(path))
+    return scenario_from_table(apply_overrides(data, overrides), path.name, str(path))
 
 
 _TABLES = ("origin", "world", "imu", "ugv", "uav", "beacon", "radio")
@@ -397,6 +405,11 @@ def scenario_table(sc: Scenario) -> dict[str, Any]:
     return {**to_table(head), "origin": {"lat_deg": lat, "lon_deg": lon, "h_m": h},
             "world": world, "ugv": ugvs, "uav": uavs,
             "beacon": [to_table(b) for b in sc.beacons], "radio": to_table(sc.radio)}
+
+
+def scenario_digest(sc: Scenario) -> str:
+    """SHA-256 (hex) of ``sc`` resolved: the TOML text of `scenario_table`, every key set."""
+    return hashlib.sha256(dumps(scenario_table(sc)).encode()).hexdigest()
 
 
 def write_resolved_scenario(sc: Scenario, out_dir: Path | str) -> Path:

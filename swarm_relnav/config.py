@@ -40,7 +40,7 @@ from typing import Any, TypeVar
 from .errors import ConfigError, InputError
 from .wire import valid_id
 
-__all__ = ["Where", "UNIT_SUFFIXES", "param", "read_config", "to_table", "dumps"]
+__all__ = ["Where", "UNIT_SUFFIXES", "param", "read_config", "to_table", "dumps", "toml_value"]
 
 log = logging.getLogger(__name__)
 
@@ -376,7 +376,8 @@ def _key(k: str) -> str:
     return k if _BARE_KEY.fullmatch(k) else json.dumps(k)
 
 
-def _value(x: Any) -> str:
+def toml_value(x: Any) -> str:
+    """The TOML literal of a str, bool, int, float, list or inline table."""
     if isinstance(x, bool):
         return "true" if x else "false"
     if isinstance(x, int | float):
@@ -384,9 +385,9 @@ def _value(x: Any) -> str:
     if isinstance(x, str):
         return json.dumps(x, ensure_ascii=False)
     if isinstance(x, list | tuple):
-        return "[" + ", ".join(_value(v) for v in x) + "]"
+        return "[" + ", ".join(toml_value(v) for v in x) + "]"
     if isinstance(x, Mapping):
-        return "{ " + ", ".join(f"{_key(k)} = {_value(v)}" for k, v in x.items()) + " }"
+        return "{ " + ", ".join(f"{_key(k)} = {toml_value(v)}" for k, v in x.items()) + " }"
     raise TypeError(f"no TOML form for {type(x).__name__}")
 
 
@@ -400,7 +401,7 @@ def _emit(table: Mapping[str, Any], path: list[str], header: str | None,
         lines += ["", header]
     for k, v in table.items():
         if not isinstance(v, Mapping) and not _is_table_array(v):
-            lines.append(f"{_key(k)} = {_value(v)}")
+            lines.append(f"{_key(k)} = {toml_value(v)}")
     for k, v in table.items():
         sub = path + [_key(k)]
         if isinstance(v, Mapping):
