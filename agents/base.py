@@ -10,12 +10,14 @@ wall clock, inboxes drained directly).
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
-from swarm_relnav.bus import Received, RelnavBus, Subscription
+from swarm_relnav.bus import UNNUMBERED, Received, RelnavBus, Subscription, key_of
 from swarm_relnav.wire import Health, Message
 
-__all__ = ["Inbox", "Agent", "delivery_order"]
+__all__ = ["Inbox", "Collected", "Agent", "delivery_order"]
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +28,20 @@ def delivery_order(r: Received) -> tuple:
     if m is None:
         return (float("-inf"), "", -1, r.key)
     return (m.t, m.src, m.seq, r.key)
+
+
+@dataclass(frozen=True)
+class Collected:
+    """What one `Inbox.collect` moved into the batch.
+
+    Attributes
+    ----------
+    received : the samples it took, in the order they were drained.
+    missing : the expected ``(key, seq)`` that had not come when it gave up.
+    """
+
+    received: list[Received]
+    missing: set[tuple[str, int]]
 
 
 class Inbox:
@@ -44,16 +60,15 @@ class Inbox:
         self.managed = False        # True when a runner fills it
 
     def collect(self, expected: set[tuple[str, int]], timeout_s: float,
-                clock: Callable[[], float]) -> set[tuple[str, int]]:
+                clock: Callable[[], float]) -> Collected:
         """Move samples into the batch until every ``(key, seq)`` in ``expected`` came.
 
-        Returns those still missing after ``timeout_s`` (empty when all came). A
+        Gives up after ``timeout_s`` (``missing`` then says what did not come). A
         sample that was missing in an earlier phase and arrives now joins this
         batch without counting for this phase's set.
         """
-        import time
-
         missing = set(expected)
+        start = len(self._pending)
         deadline = clock() + timeout_s
         polls = 0
         while True:
@@ -62,7 +77,7 @@ class Inbox:
                 if r.msg is not None:
                     missing.discard((r.key, r.msg.seq))
             if not missing or clock() > deadline:
-                return missing
+                return Collected(self._pending[start:], missing)
             polls += 1
             # Yield to Zenoh's threads; after a few empty polls, sleep instead of spinning.
             time.sleep(0 if polls < 20 else 5e-5)
@@ -110,13 +125,12 @@ class Agent:
         self.inboxes.append(box)
         return box
 
-    def publish(self, msg: Message) -> None:
-        key = self.bus.publish(msg)
+    def publish(self, msg: Message) -> Message:
+        """Publish ``msg`` (built with any ``seq``: the bus numbers it); returns it as sent."""
+        sent = self.bus.publish(msg)
         if self.on_publish is not None:
-            self.on_publish(key, msg)
-
-    def next_seq(self, key: str) -> int:
-        return self.bus.next_seq(key)
+            self.on_publish(key_of(sent, self.bus.swarm), sent)
+        return sent
 
     def received(self, box: Inbox) -> list:
         """Decoded messages of a batch; decode errors counted and logged once per key."""
@@ -142,8 +156,7 @@ class Agent:
             return
         self._health_last = h
         self._health_next_t = t + self._health_period_s
-        key = f"relnav/{self.bus.swarm}/health/{self.id}"
-        self.publish(Health(self.id, self.next_seq(key), t, dict(h)))
+        self.publish(Health(self.id, UNNUMBERED, t, dict(h)))
 
     def step(self, t_end_s: float) -> None:  # pragma: no cover - overridden
         raise TypeError(f"{type(self).__name__} must implement step()")

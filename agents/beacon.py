@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_relnav.bus import RelnavBus
+from swarm_relnav.bus import UNNUMBERED, RelnavBus, state_subscription_key
 from swarm_relnav.radio import (
     RADIO_KIND,
     LeapfrogSchedule,
@@ -44,7 +44,6 @@ class BeaconAgent(Agent):
         self.world = world
         rng = scenario_rng(sc, seed, f"{spec.id}/survey")
         self.p_est_n = np.array(spec.position_n_m) + rng.normal(0.0, spec.pos_std_m, 3)
-        self._state_key = f"relnav/{bus.swarm}/state/{spec.id}"
         self._state_next_t = 0.0
         self.radio: RadioSystem | None = None
         if sc.radio.enabled and sc.radio.host == spec.id:
@@ -61,14 +60,14 @@ class BeaconAgent(Agent):
             # dropped, and the host's departure takes the radio away at once.
             for sender in self.radio.sender_ids():
                 self.declare_alive(RADIO_KIND, sender)
-            self.states = self.inbox(f"relnav/{bus.swarm}/state/*", expected=NavState)
+            self.states = self.inbox(state_subscription_key(bus.swarm), expected=NavState)
             self.estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.fixes_published = 0
 
     def step(self, t_end_s: float) -> None:
         if t_end_s + 1e-9 >= self._state_next_t:
             self._state_next_t += 0.1
-            self.publish(NavState(self.id, self.next_seq(self._state_key), t_end_s, "beacon",
+            self.publish(NavState(self.id, UNNUMBERED, t_end_s, "beacon",
                                   self.p_est_n, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
                                   np.full(3, self.spec.pos_std_m), "none"))
         if self.radio is not None:

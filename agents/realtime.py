@@ -40,20 +40,15 @@ from dataclasses import dataclass
 
 import zenoh
 
-from swarm_relnav.bus import swarm_keyexpr
+from swarm_relnav.bus import epoch_key
 from swarm_relnav.errors import ConfigError
 
-__all__ = ["SwarmClock", "EpochService", "Agreement", "epoch_key", "query_epochs",
-           "agree_epoch", "RealtimeLoop", "LoopStats"]
+__all__ = ["SwarmClock", "EpochService", "Agreement", "query_epochs", "agree_epoch",
+           "RealtimeLoop", "LoopStats"]
 
 log = logging.getLogger(__name__)
 
 _QUERY_PERIOD_S = 0.25
-
-
-def epoch_key(swarm: str) -> str:
-    """``relnav/SWARM/epoch``."""
-    return swarm_keyexpr(swarm)[:-2] + "epoch"
 
 
 class SwarmClock:

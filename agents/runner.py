@@ -29,13 +29,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import zenoh
-
 from swarm_relnav.bus import BusError, RelnavBus, zenoh_config
 from swarm_relnav.errors import RelnavError
 from swarm_relnav.sim.metrics import LatencyStats, UavMetrics, UgvMetrics, build_metrics
 from swarm_relnav.sim.trace import TraceWriter
-from swarm_relnav.wire import RelativeFix
+from swarm_relnav.wire import Message, RelativeFix
 
 from .base import Agent, Inbox
 from .beacon import BeaconAgent
@@ -46,7 +44,7 @@ from .uav import UavAgent
 from .ugv import UgvAgent
 from .world import World
 
-__all__ = ["SwarmRunner", "RunResult", "SimError"]
+__all__ = ["SwarmRunner", "RunResult", "SimError", "free_loopback_port"]
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +63,8 @@ class RunResult:
     wall_s: float
 
 
-def _free_port() -> int:
+def free_loopback_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (see `SwarmRunner` for the race)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -106,7 +105,7 @@ class SwarmRunner:
             # A port found free can be taken before Zenoh binds it (e.g. as the local end
             # of an earlier session's connection): then draw another.
             for attempt in range(_PORT_ATTEMPTS):
-                port = _free_port()
+                port = free_loopback_port()
                 conf = zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{port}"],
                                     connect=[f"tcp/127.0.0.1:{p}" for p in ports])
                 # No scouting wait in zenoh.open (by default up to 0.5 s per session): the
@@ -152,23 +151,17 @@ class SwarmRunner:
         n = len(self.buses)
         if n == 1:
             return
-        heard: list[set[int]] = [set() for _ in range(n)]
-        subs = []
-        for i, bus in enumerate(self.buses):
-            def cb(sample, i=i):
-                heard[i].add(int(sample.payload.to_bytes()))
-            subs.append(bus.session.declare_subscriber(f"relnav/{self.sc.swarm}/probe/*", cb))
+        probes = [bus.probe(f"s{i}") for i, bus in enumerate(self.buses)]
         deadline = time.monotonic() + timeout_s
-        while any(len(h) < n - 1 for h in heard):
+        while (links := sum(len(p.heard()) for p in probes)) < n * (n - 1):
             if time.monotonic() > deadline:
                 raise SimError(f"Zenoh peers on loopback did not all connect within "
-                               f"{timeout_s:.0f} s ({sum(len(h) for h in heard)} of "
-                               f"{n * (n - 1)} links)")
-            for i, bus in enumerate(self.buses):
-                bus.session.put(f"relnav/{self.sc.swarm}/probe/{i}", str(i).encode())
+                               f"{timeout_s:.0f} s ({links} of {n * (n - 1)} links)")
+            for p in probes:
+                p.send()
             time.sleep(0.05)
-        for s in subs:
-            s.undeclare()
+        for p in probes:
+            p.close()
         # Every UAV's liveliness watcher has seen every token (each agent's, the radio
         # host's anchor sets) before the first step.
         tokens = {tok for a in self.agents for tok in a.tokens}
@@ -179,11 +172,10 @@ class SwarmRunner:
                 time.sleep(0.01)
         time.sleep(0.05)
         for bus in self.buses:
-            for sub in bus._subscriptions:
-                sub.drain()
+            bus.drain_all()
 
     # --------------------------------------------------------- barrier
-    def _on_publish(self, key: str, msg) -> None:
+    def _on_publish(self, key: str, msg: Message) -> None:
         self._published.append((key, msg.seq))
         self._pub_time[(key, msg.seq)] = time.perf_counter()
         if self.tracer is not None:
@@ -193,9 +185,7 @@ class SwarmRunner:
         k = (id(box), key)
         m = self._match.get(k)
         if m is None:
-            ke = zenoh.KeyExpr(key)
-            m = any(zenoh.KeyExpr(e).intersects(ke) for e in box.sub.keyexprs)
-            self._match[k] = m
+            m = self._match[k] = box.sub.matches(key)
         return m
 
     def _barrier(self) -> None:
@@ -209,13 +199,12 @@ class SwarmRunner:
                     expected.setdefault(bid, set()).add((key, seq))
         for bid, want in expected.items():
             box = boxes[bid]
-            before = len(box._pending)
-            missing = box.collect(want, _BARRIER_TIMEOUT_S, time.perf_counter)
-            if missing:
-                self.barrier_misses += len(missing)
-                log.warning("delivery barrier: %d of %d samples missing on %s", len(missing),
-                            len(want), box.sub.keyexprs)
-            for r in box._pending[before:]:
+            got = box.collect(want, _BARRIER_TIMEOUT_S, time.perf_counter)
+            if got.missing:
+                self.barrier_misses += len(got.missing)
+                log.warning("delivery barrier: %d of %d samples missing on %s",
+                            len(got.missing), len(want), box.sub.keyexprs)
+            for r in got.received:
                 if r.msg is not None:
                     t_pub = self._pub_time.get((r.key, r.msg.seq))
                     if t_pub is not None:

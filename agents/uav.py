@@ -29,7 +29,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from swarm_relnav.aiding import AidingConfig, AidingManager
-from swarm_relnav.bus import UNKNOWN_TARGET, RelnavBus, fix_subscription_keys
+from swarm_relnav.bus import (
+    UNKNOWN_TARGET,
+    UNNUMBERED,
+    RelnavBus,
+    fix_subscription_keys,
+    health_subscription_key,
+)
 from swarm_relnav.ekf import EkfConfig, InsEkf
 from swarm_relnav.ins import Strapdown
 from swarm_relnav.rotation import dcm_to_quat, quat_mul, rotvec_to_quat
@@ -79,10 +85,9 @@ class UavAgent(Agent):
             spec.aiding, f"{sc.name}: uav {spec.id} aiding"), clock=clock, own_id=spec.id)
         self.clock = clock
         self.fixes = self.inbox(*fix_subscription_keys(spec.id, bus.swarm), expected=RelativeFix)
-        self.healths = self.inbox(f"relnav/{bus.swarm}/health/*", expected=Health)
+        self.healths = self.inbox(health_subscription_key(bus.swarm), expected=Health)
         self.alive = bus.watch_alive()
         self.observer = observer      # called with (agent, t) at each state output
-        self._state_key = f"relnav/{bus.swarm}/state/{spec.id}"
         self._state_period_s = 1.0 / spec.state_rate_hz
         self._state_next_t = 0.0
         self._n_imu = 0
@@ -172,7 +177,7 @@ class UavAgent(Agent):
 
     def _publish_state(self, t: float) -> None:
         ekf = self.ekf
-        self.publish(NavState(self.id, self.next_seq(self._state_key), t, "uav", ekf.p_n,
+        self.publish(NavState(self.id, UNNUMBERED, t, "uav", ekf.p_n,
                               ekf.v_n, ekf.q_nb, ekf.pos_std_m, self.aiding.mode))
         if self.observer is not None:
             self.observer(self, t)

@@ -10,14 +10,13 @@ predicted position of the UAV from the UAV's own NavState broadcast.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from collections.abc import Callable
 
 import numpy as np
 
-from swarm_relnav.bus import RelnavBus, fix_key
+from swarm_relnav.bus import UNNUMBERED, RelnavBus, state_subscription_key
 from swarm_relnav.crossing import CrossingAggregator, CrossingConfig, pose_cov_n
 from swarm_relnav.fix import ObserverPose
 from swarm_relnav.laser import (
@@ -78,7 +77,7 @@ class UgvAgent(Agent):
         self.pos_err_n, self.att_err_n = world.ugv_pose_err[spec.id]
         self.C_err = rotvec_to_dcm(self.att_err_n)
         self.phi_s = s.phi0_rad
-        self.states = self.inbox(f"relnav/{bus.swarm}/state/*", expected=NavState)
+        self.states = self.inbox(state_subscription_key(bus.swarm), expected=NavState)
         # The rover's belief of its own pose: the scenario's truth plus a drawn error, or
         # what its autopilot reports (`agents.mavlink_imu.MavlinkPose`).
         self.pose_source = pose_source
@@ -94,8 +93,6 @@ class UgvAgent(Agent):
         self.uav_states: dict[str, NavState] = {}
         self.observer = observer          # called with (agent, scan, fixes)
         self._next_scan_t = 0.0
-        self._state_key = f"relnav/{bus.swarm}/state/{spec.id}"
-        self._scan_key = f"relnav/{bus.swarm}/scan/{spec.id}"
         self._state_next_t = 0.0
         self.scans = 0
         self.fixes_published = 0
@@ -175,15 +172,10 @@ class UgvAgent(Agent):
                 _CENTRE_COMMON_VAR_M2 * np.eye(3)
             closed += self.aggregator.add(fx, C_ns[:, 2], common)
         closed += self.aggregator.flush(t0)
-        out = []
-        for fx in closed:
-            key = fix_key(fx.kind, fx.src, fx.target, self.bus.swarm)
-            fx = dataclasses.replace(fx, seq=self.next_seq(key))
-            self.publish(fx)
-            out.append(fx)
+        out = [self.publish(fx) for fx in closed]
         self.fixes_published += len(out)
         if s.scanner.publish_scans:
-            self.publish(Scan(self.id, self.next_seq(self._scan_key), t0, scan.to_ranges_mm(),
+            self.publish(Scan(self.id, UNNUMBERED, t0, scan.to_ranges_mm(),
                               self.geometry.theta1_rad, self.geometry.dtheta_rad, phi))
         if self.observer is not None:
             self.observer(self, scan, pose, out, fixes)
@@ -304,7 +296,7 @@ class UgvAgent(Agent):
             q = dcm_to_quat(self.C_err @ self.traj.C_nb(t))
             if self._static:
                 self._still_state = (p, v, q)
-        self.publish(NavState(self.id, self.next_seq(self._state_key), t, "ugv", p, v, q,
+        self.publish(NavState(self.id, UNNUMBERED, t, "ugv", p, v, q,
                               np.full(3, self.spec.pos_std_m), "none"))
 
     def health(self) -> dict[str, str]:

@@ -22,13 +22,19 @@ from swarm_relnav.bus import (
     RelnavBus,
     SeqTracker,
     alive_key,
+    epoch_key,
     fix_key,
     fix_subscription_keys,
     health_key,
+    health_subscription_key,
     key_of,
     parse_key,
+    probe_key,
+    probe_subscription_key,
     scan_key,
     state_key,
+    state_subscription_key,
+    topic_of,
     zenoh_config,
 )
 from swarm_relnav.errors import ConfigError
@@ -79,6 +85,11 @@ def test_key_builders_follow_design():
     assert alive_key("uav", "uav1") == "relnav/default/alive/uav/uav1"
     assert fix_subscription_keys("uav1") == ("relnav/default/fix/*/*/uav1",
                                              "relnav/default/fix/*/*/unknown")
+    assert state_subscription_key("s") == "relnav/s/state/*"
+    assert health_subscription_key() == "relnav/default/health/*"
+    assert epoch_key("s") == "relnav/s/epoch"
+    assert probe_key("s0") == "relnav/default/probe/s0"
+    assert probe_subscription_key("s") == "relnav/s/probe/*"
 
 
 @pytest.mark.parametrize("key, parsed", [
@@ -102,7 +113,8 @@ def test_parse_key_rejects(bad):
 @pytest.mark.parametrize("call", [lambda: fix_key("laser", "ugv/1", "uav1"),
                                   lambda: fix_key("Laser", "ugv1", "uav1"),
                                   lambda: state_key("*"), lambda: alive_key("uav", "**"),
-                                  lambda: state_key("a", swarm="")])
+                                  lambda: state_key("a", swarm=""), lambda: epoch_key("a/b"),
+                                  lambda: probe_key("*"), lambda: key_of(make_state(), "x*")])
 def test_key_builders_reject_bad_parts(call):
     with pytest.raises(KeySpaceError):
         call()
@@ -113,6 +125,9 @@ def test_key_of_every_message():
     assert key_of(make_state(), "x") == "relnav/x/state/uav1"
     assert key_of(make_scan()) == "relnav/default/scan/ugv1"
     assert key_of(make_health()) == "relnav/default/health/beacon1"
+    assert topic_of(make_fix(kind="radio", src="a1", target="unknown")) == "fix/radio/a1/unknown"
+    with pytest.raises(TypeError):
+        key_of(to_dict(make_state()))
 
 
 # --- config -----------------------------------------------------------------------
@@ -177,11 +192,12 @@ def test_peer_to_peer_fix(peers):
     sub = b.subscribe_fixes("uav1")
     key = fix_key("laser", "ugv1", "uav1")
     wait_matched(a.session, key)
-    fix = make_fix()
-    assert a.publish_fix(fix) == key
+    fix = make_fix(seq=7)
+    sent = a.publish_fix(fix)
+    assert sent.seq == 0 and key_of(sent) == key
     rec = sub.get(timeout=5)
     assert rec is not None and rec.error is None
-    assert rec.key == key and rec.msg == fix and rec.seq_status == "first"
+    assert rec.key == key and rec.msg == sent and rec.seq_status == "first"
     assert a.counters().published == 1 and b.counters().delivered == 1
 
 
@@ -208,14 +224,15 @@ def test_all_message_types_qos_and_encoding(peers):
         msgs = [make_fix(), make_state(), make_scan(), make_health()]
         for m in msgs:
             wait_matched(a.session, key_of(m))
-        keys = [a.publish_fix(msgs[0]), a.publish_state(msgs[1]), a.publish_scan(msgs[2]),
+        sent = [a.publish_fix(msgs[0]), a.publish_state(msgs[1]), a.publish_scan(msgs[2]),
                 a.publish_health(msgs[3])]
-        assert keys == [key_of(m) for m in msgs]
+        assert [key_of(m) for m in sent] == [key_of(m) for m in msgs]
         wait_for(lambda: len(samples) == 4 and sub.delivered == 4)
     finally:
         raw.undeclare()
     got = {type(r.msg): r.msg for r in sub.drain()}
-    assert [got[type(m)] for m in msgs] == msgs
+    assert [got[type(m)] for m in msgs] == sent
+    assert all(m.seq == 0 for m in sent)
     by_key = {str(s.key_expr): s for s in samples}
     assert all(str(s.encoding) == ENCODING for s in samples)
     fix_s, scan_s = by_key[key_of(msgs[0])], by_key[key_of(msgs[2])]
@@ -232,12 +249,27 @@ def test_publish_helpers_check_type(peers):
         a.publish_fix(make_state())
 
 
+def test_publish_numbers_each_key_from_zero(peers):
+    a, b = peers
+    sub = b.subscribe("relnav/default/**")
+    for m in (make_state(), make_health()):
+        wait_matched(a.session, key_of(m))
+    sent = [a.publish_state(make_state(seq=9)), a.publish_health(make_health(seq=9)),
+            a.publish_state(make_state(seq=9)), a.publish_state(make_state(src="uav2", seq=9)),
+            a.publish_state(make_state(seq=0))]
+    assert [m.seq for m in sent] == [0, 0, 1, 0, 2]
+    wait_for(lambda: sub.delivered == 5)
+    assert all(r.seq_status in ("first", "ok") for r in sub.drain())
+    assert b.counters().lost == 0
+
+
 def test_sequence_gaps_duplicates_and_reorder_are_counted(peers):
+    # A sender that numbers its own messages (a raw Zenoh peer) skips, repeats and reorders.
     a, b = peers
     sub = b.subscribe(state_key("uav1"))
     wait_matched(a.session, state_key("uav1"))
     for seq in (0, 1, 4, 4, 2, 5):
-        a.publish_state(make_state(seq=seq))
+        a.session.put(state_key("uav1"), encode(make_state(seq=seq)))
     wait_for(lambda: sub.delivered == 6)
     assert [(r.seq_status, r.lost) for r in sub.drain()] == [
         ("first", 0), ("ok", 0), ("gap", 2), ("duplicate", 0), ("out_of_order", 0), ("ok", 0)]
@@ -270,9 +302,9 @@ def test_full_queue_drops_oldest_and_counts(peers):
     a, b = peers
     sub = b.subscribe(scan_key("ugv1"), maxlen=3)
     wait_matched(a.session, scan_key("ugv1"))
-    for seq in range(10):
-        a.publish_health(make_health(src="ugv1", seq=seq))  # other key: not delivered here
-        a.publish(make_scan(seq=seq))
+    for _ in range(10):
+        a.publish_health(make_health(src="ugv1"))  # other key: not delivered here
+        a.publish(make_scan())
     wait_for(lambda: sub.delivered == 10)
     assert [r.msg.seq for r in sub.drain()] == [7, 8, 9]
     assert sub.dropped == 7 and b.counters().queue_dropped == 7
@@ -288,12 +320,12 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
     try:
         sub = b.subscribe(state_key("uav1"), maxlen=3)
         wait_matched(a.session, state_key("uav1"))
-        a.publish_state(make_state(seq=0))
+        a.publish_state(make_state())
         rec = sub.get(timeout=5)
         assert rec is not None and (rec.msg.seq, rec.seq_status) == (0, "first")
         assert sub.get(timeout=0.01) is None
-        for seq in range(1, 6):
-            a.publish_state(make_state(seq=seq))
+        for _ in range(1, 6):
+            a.publish_state(make_state())
         wait_for(lambda: len(samples) == 6)
         time.sleep(0.2)
         assert sub.delivered == 1                     # decoded only when drained
@@ -310,12 +342,12 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
 
 def test_late_subscriber_starts_clean(peers):
     a, b = peers
-    for seq in range(5):
-        a.publish_state(make_state(seq=seq))
+    for _ in range(5):
+        a.publish_state(make_state())
     sub = b.subscribe(state_key("uav1"))
     wait_matched(a.session, state_key("uav1"))
-    a.publish_state(make_state(seq=5))
-    a.publish_state(make_state(seq=6))
+    a.publish_state(make_state())
+    a.publish_state(make_state())
     wait_for(lambda: sub.delivered == 2)
     assert [(r.msg.seq, r.seq_status, r.lost) for r in sub.drain()] == [
         (5, "first", 0), (6, "ok", 0)]
@@ -359,9 +391,39 @@ def test_receive_clock_is_the_bus_clock():
     assert rec.t_rx == 42.0 and isinstance(rec.msg, RelativeFix)
 
 
-def test_next_seq_per_key(peers):
-    a, _ = peers
-    assert [a.next_seq("k1"), a.next_seq("k1"), a.next_seq("k2")] == [0, 1, 0]
+def test_drain_all_empties_every_subscription(peers):
+    a, b = peers
+    fixes, states = b.subscribe_fixes("uav1"), b.subscribe(state_key("uav1"))
+    for m in (make_fix(), make_state()):
+        wait_matched(a.session, key_of(m))
+    a.publish_fix(make_fix())
+    a.publish_state(make_state())
+    wait_for(lambda: fixes.delivered == 1 and states.delivered == 1)
+    assert sorted(type(r.msg).__name__ for r in b.drain_all()) == ["NavState", "RelativeFix"]
+    assert b.drain_all() == [] and fixes.drain() == [] and states.drain() == []
+
+
+def test_link_probes_hear_the_other_sessions_only(peers):
+    a, b = peers
+    pa, pb = a.probe("pa"), b.probe("pb")
+    wait_matched(a.session, probe_key("pa"))
+
+    def heard_both():
+        pa.send()
+        pb.send()
+        return pa.heard() == {"pb"} and pb.heard() == {"pa"}
+    wait_for(heard_both)
+    pa.close()
+    pa.close()
+
+
+def test_subscription_matches_its_key_expressions(peers):
+    _, b = peers
+    sub = b.subscribe_fixes("uav1")
+    assert sub.matches(fix_key("laser", "ugv1", "uav1"))
+    assert sub.matches(fix_key("radio", "a", "unknown"))
+    assert not sub.matches(fix_key("laser", "ugv1", "uav2"))
+    assert not sub.matches(state_key("uav1"))
 
 
 def test_bad_keyexpr_and_swarm():

@@ -99,7 +99,7 @@ def test_a_port_taken_before_zenoh_binds_it_is_replaced(monkeypatch):
 
     import agents.runner as runner
 
-    real, drawn, held = runner._free_port, [], []
+    real, drawn, held = runner.free_loopback_port, [], []
 
     def draw():
         port = real()
@@ -111,7 +111,7 @@ def test_a_port_taken_before_zenoh_binds_it_is_replaced(monkeypatch):
             held.append(s)
         return port
 
-    monkeypatch.setattr(runner, "_free_port", draw)
+    monkeypatch.setattr(runner, "free_loopback_port", draw)
     try:
         sc = load_scenario("leapfrog_fallback").with_duration(1.0)
         doc = SwarmRunner(sc, 1).run().metrics

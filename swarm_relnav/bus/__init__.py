@@ -13,25 +13,34 @@ from .keys import (
     ParsedKey,
     alive_key,
     alive_subscription_key,
+    epoch_key,
     fix_key,
     fix_subscription_keys,
     health_key,
+    health_subscription_key,
+    key_of,
     parse_key,
+    probe_key,
+    probe_subscription_key,
     scan_key,
     state_key,
+    state_subscription_key,
     swarm_keyexpr,
+    topic_of,
 )
 from .liveliness import AliveEvent, LivelinessWatcher
+from .probe import LinkProbe
 from .queue import DropOldestQueue
-from .session import ENCODING, QOS, BusCounters, BusError, Qos, RelnavBus, key_of
+from .session import ENCODING, QOS, UNNUMBERED, BusCounters, BusError, Qos, RelnavBus
 from .subscription import KeyMismatchError, Received, SeqTracker, Subscription, check_key
 
 __all__ = [
     "MODES", "check_endpoint", "zenoh_config",
     "ROOT", "SWARM", "UNKNOWN_TARGET", "KeySpaceError", "ParsedKey", "alive_key",
-    "alive_subscription_key", "fix_key", "fix_subscription_keys", "health_key", "parse_key",
-    "scan_key", "state_key", "swarm_keyexpr",
-    "AliveEvent", "LivelinessWatcher", "DropOldestQueue",
-    "ENCODING", "QOS", "BusCounters", "BusError", "Qos", "RelnavBus", "key_of",
+    "alive_subscription_key", "epoch_key", "fix_key", "fix_subscription_keys", "health_key",
+    "health_subscription_key", "key_of", "parse_key", "probe_key", "probe_subscription_key",
+    "scan_key", "state_key", "state_subscription_key", "swarm_keyexpr", "topic_of",
+    "AliveEvent", "LivelinessWatcher", "LinkProbe", "DropOldestQueue",
+    "ENCODING", "QOS", "UNNUMBERED", "BusCounters", "BusError", "Qos", "RelnavBus",
     "KeyMismatchError", "Received", "SeqTracker", "Subscription", "check_key",
 ]

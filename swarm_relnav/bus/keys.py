@@ -8,6 +8,8 @@
     relnav/SWARM/scan/UGV_ID              Scan
     relnav/SWARM/health/AGENT_ID          Health
     relnav/SWARM/alive/ROLE/AGENT_ID      liveliness token
+    relnav/SWARM/epoch                    the swarm epoch queryable (`agents.realtime`)
+    relnav/SWARM/probe/NAME               link probes (the simulator's start-up handshake)
 
 SWARM, SOURCE, TARGET and AGENT_ID are ids (``[A-Za-z0-9_-]{1,32}``; TARGET may be
 ``unknown``), KIND and ROLE are kinds (``[a-z0-9_]{1,16}``), so no key part can
@@ -17,9 +19,20 @@ contain a Zenoh wildcard or separator.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 from swarm_relnav.errors import InputError
-from swarm_relnav.wire import ID_PATTERN, KIND_PATTERN, valid_id, valid_kind
+from swarm_relnav.wire import (
+    ID_PATTERN,
+    KIND_PATTERN,
+    Health,
+    Message,
+    NavState,
+    RelativeFix,
+    Scan,
+    valid_id,
+    valid_kind,
+)
 
 __all__ = [
     "ROOT",
@@ -32,7 +45,14 @@ __all__ = [
     "scan_key",
     "health_key",
     "alive_key",
+    "epoch_key",
+    "probe_key",
+    "key_of",
+    "topic_of",
     "fix_subscription_keys",
+    "state_subscription_key",
+    "health_subscription_key",
+    "probe_subscription_key",
     "alive_subscription_key",
     "swarm_keyexpr",
     "parse_key",
@@ -59,47 +79,100 @@ def _kind(name: str, value: str) -> str:
     return value
 
 
+@lru_cache(maxsize=64)
+def _prefix(swarm: str) -> str:
+    """``relnav/SWARM/``, SWARM checked once per swarm name."""
+    return f"{ROOT}/{_id('swarm', swarm)}/"
+
+
 def fix_key(kind: str, source: str, target: str, swarm: str = SWARM) -> str:
     """``relnav/SWARM/fix/KIND/SOURCE/TARGET``."""
-    return (f"{ROOT}/{_id('swarm', swarm)}/fix/{_kind('kind', kind)}/{_id('source', source)}/"
+    return (f"{_prefix(swarm)}fix/{_kind('kind', kind)}/{_id('source', source)}/"
             f"{_id('target', target)}")
 
 
 def state_key(agent_id: str, swarm: str = SWARM) -> str:
     """``relnav/SWARM/state/AGENT_ID``."""
-    return f"{ROOT}/{_id('swarm', swarm)}/state/{_id('agent_id', agent_id)}"
+    return f"{_prefix(swarm)}state/{_id('agent_id', agent_id)}"
 
 
 def scan_key(ugv_id: str, swarm: str = SWARM) -> str:
     """``relnav/SWARM/scan/UGV_ID``."""
-    return f"{ROOT}/{_id('swarm', swarm)}/scan/{_id('ugv_id', ugv_id)}"
+    return f"{_prefix(swarm)}scan/{_id('ugv_id', ugv_id)}"
 
 
 def health_key(agent_id: str, swarm: str = SWARM) -> str:
     """``relnav/SWARM/health/AGENT_ID``."""
-    return f"{ROOT}/{_id('swarm', swarm)}/health/{_id('agent_id', agent_id)}"
+    return f"{_prefix(swarm)}health/{_id('agent_id', agent_id)}"
 
 
 def alive_key(role: str, agent_id: str, swarm: str = SWARM) -> str:
     """``relnav/SWARM/alive/ROLE/AGENT_ID`` (a liveliness token)."""
-    return f"{ROOT}/{_id('swarm', swarm)}/alive/{_kind('role', role)}/{_id('agent_id', agent_id)}"
+    return f"{_prefix(swarm)}alive/{_kind('role', role)}/{_id('agent_id', agent_id)}"
+
+
+def epoch_key(swarm: str = SWARM) -> str:
+    """``relnav/SWARM/epoch``: where the swarm epoch is asked for and answered."""
+    return f"{_prefix(swarm)}epoch"
+
+
+def probe_key(name: str, swarm: str = SWARM) -> str:
+    """``relnav/SWARM/probe/NAME``: a link probe sent by the session called ``name``."""
+    return f"{_prefix(swarm)}probe/{_id('name', name)}"
+
+
+def probe_subscription_key(swarm: str = SWARM) -> str:
+    """Key expression of every link probe of one swarm."""
+    return f"{_prefix(swarm)}probe/*"
+
+
+def topic_of(msg: Message) -> str:
+    """``msg``'s key after ``relnav/SWARM/``: ``fix/KIND/SOURCE/TARGET``, ``state/ID``, ...
+
+    The parts come from the message's own fields, which its constructor (or the
+    decoder) validated as ids and kinds, so they are not checked again here.
+    """
+    if type(msg) is RelativeFix:
+        return f"fix/{msg.kind}/{msg.src}/{msg.target}"
+    if type(msg) is NavState:
+        return f"state/{msg.src}"
+    if type(msg) is Scan:
+        return f"scan/{msg.src}"
+    if type(msg) is Health:
+        return f"health/{msg.src}"
+    raise TypeError(f"msg: not a wire message: {type(msg).__name__}")
+
+
+def key_of(msg: Message, swarm: str = SWARM) -> str:
+    """The key ``msg`` is published on (DESIGN 5.3); a fix's SOURCE is its ``src``."""
+    return _prefix(swarm) + topic_of(msg)
 
 
 def fix_subscription_keys(target: str, swarm: str = SWARM) -> tuple[str, str]:
     """The two key expressions a UAV subscribes to: fixes of ``target`` and of ``unknown``."""
-    base = f"{ROOT}/{_id('swarm', swarm)}/fix/*/*"
+    base = f"{_prefix(swarm)}fix/*/*"
     return f"{base}/{_id('target', target)}", f"{base}/{UNKNOWN_TARGET}"
+
+
+def state_subscription_key(swarm: str = SWARM) -> str:
+    """Key expression of every agent's NavState."""
+    return f"{_prefix(swarm)}state/*"
+
+
+def health_subscription_key(swarm: str = SWARM) -> str:
+    """Key expression of every agent's Health."""
+    return f"{_prefix(swarm)}health/*"
 
 
 def alive_subscription_key(role: str | None = None, swarm: str = SWARM) -> str:
     """Liveliness key expression of every agent, or of one role."""
     role_part = "*" if role is None else _kind("role", role)
-    return f"{ROOT}/{_id('swarm', swarm)}/alive/{role_part}/*"
+    return f"{_prefix(swarm)}alive/{role_part}/*"
 
 
 def swarm_keyexpr(swarm: str = SWARM) -> str:
     """``relnav/SWARM/**``: everything of one swarm."""
-    return f"{ROOT}/{_id('swarm', swarm)}/**"
+    return f"{_prefix(swarm)}**"
 
 
 @dataclass(frozen=True)

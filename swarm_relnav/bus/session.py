@@ -21,6 +21,11 @@ scan      BACKGROUND          DROP        no       bulky (2 kB), optional loggin
 opened with ``batch=True`` batches every type: for a process that publishes a
 burst and then waits for all of it (the swarm simulator's delivery barrier),
 where sending each message at once costs time and gains nothing.
+
+Sequence numbers. `RelnavBus.publish` numbers every message itself: ``seq`` is
+0, 1, 2, ... per key (the key names the sender, so per sender and key, DESIGN
+5.4). A message is built with any ``seq`` (`UNNUMBERED` by convention) and
+`publish` returns it as sent, with its number.
 """
 
 from __future__ import annotations
@@ -35,22 +40,17 @@ import zenoh
 from swarm_relnav.errors import RelnavError
 from swarm_relnav.wire import Health, Message, NavState, RelativeFix, Scan, encode
 
-from .keys import (
-    SWARM,
-    alive_key,
-    fix_key,
-    fix_subscription_keys,
-    health_key,
-    scan_key,
-    state_key,
-    swarm_keyexpr,
-)
+from .keys import SWARM, alive_key, fix_subscription_keys, key_of, swarm_keyexpr
 from .liveliness import LivelinessWatcher
-from .subscription import Subscription
+from .probe import LinkProbe
+from .subscription import Received, Subscription
 
-__all__ = ["ENCODING", "QOS", "Qos", "BusError", "BusCounters", "RelnavBus", "key_of"]
+__all__ = ["ENCODING", "QOS", "UNNUMBERED", "Qos", "BusError", "BusCounters", "RelnavBus"]
 
 ENCODING = "application/msgpack"
+
+#: The ``seq`` to build a message with: `RelnavBus.publish` gives it its number.
+UNNUMBERED = 0
 
 
 @dataclass(frozen=True)
@@ -98,31 +98,18 @@ class BusCounters:
                 "dropped": self.dropped, "decode_errors": self.decode_errors}
 
 
-def key_of(msg: Message, swarm: str = SWARM) -> str:
-    """The key ``msg`` is published on (DESIGN 5.3); a fix's SOURCE is its ``src``."""
-    if type(msg) is RelativeFix:
-        return fix_key(msg.kind, msg.src, msg.target, swarm)
-    if type(msg) is NavState:
-        return state_key(msg.src, swarm)
-    if type(msg) is Scan:
-        return scan_key(msg.src, swarm)
-    if type(msg) is Health:
-        return health_key(msg.src, swarm)
-    raise TypeError(f"msg: not a wire message: {type(msg).__name__}")
+def _numbered(msg: Message, seq: int) -> Message:
+    """``msg`` with ``seq``: a copy sharing its read-only fields, not validated again.
 
-
-def _fast_key(msg: Message, prefix: str) -> str:
-    # Same keys as key_of for a validated swarm prefix, without re-checking fields the
-    # message constructor already validated: publish sits on the latency path.
-    if type(msg) is RelativeFix:
-        return f"{prefix}fix/{msg.kind}/{msg.src}/{msg.target}"
-    if type(msg) is NavState:
-        return f"{prefix}state/{msg.src}"
-    if type(msg) is Scan:
-        return f"{prefix}scan/{msg.src}"
-    if type(msg) is Health:
-        return f"{prefix}health/{msg.src}"
-    raise TypeError(f"msg: not a wire message: {type(msg).__name__}")
+    The fields were validated when ``msg`` was built and ``seq`` is a count made
+    by the bus, so rebuilding the message through its constructor would only
+    repeat checks on the publish path.
+    """
+    if msg.seq == seq:
+        return msg
+    sent = object.__new__(type(msg))
+    sent.__dict__.update(msg.__dict__, seq=seq)
+    return sent
 
 
 class RelnavBus:
@@ -145,7 +132,7 @@ class RelnavBus:
                  batch: bool = False, pull: bool = False) -> None:
         self._batch = batch
         self._pull = pull
-        self._prefix = swarm_keyexpr(swarm)[:-2]  # "relnav/SWARM/", validated
+        swarm_keyexpr(swarm)          # a bad SWARM fails here, not at the first publish
         self.session = session
         self.swarm = swarm
         self.clock = clock
@@ -156,6 +143,7 @@ class RelnavBus:
         self._seq: dict[str, int] = {}
         self._subscriptions: list[Subscription] = []
         self._watchers: list[LivelinessWatcher] = []
+        self._probes: list[LinkProbe] = []
         self._tokens: dict[str, zenoh.LivelinessToken] = {}
         self.published = 0
 
@@ -176,13 +164,6 @@ class RelnavBus:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def next_seq(self, key: str) -> int:
-        """0, 1, 2, ... per key: the ``seq`` for this sender's next message on ``key``."""
-        with self._lock:
-            seq = self._seq.get(key, -1) + 1
-            self._seq[key] = seq
-            return seq
-
     def _publisher(self, key: str, qos: Qos) -> zenoh.Publisher:
         pub = self._publishers.get(key)  # one dict read: atomic, no lock on the hot path
         if pub is not None:
@@ -197,10 +178,19 @@ class RelnavBus:
                 self._publishers[key] = pub
             return pub
 
-    def publish(self, msg: Message) -> str:
-        """Encode and put ``msg`` on its key with its type's QoS; returns the key."""
-        key = _fast_key(msg, self._prefix)
-        payload = encode(msg)
+    def publish(self, msg: Message) -> Message:
+        """Number ``msg``, encode it and put it on its key with its type's QoS.
+
+        ``seq`` becomes this bus's next number on the key (0, 1, 2, ...), whatever
+        ``msg`` was built with. Returns the message as sent; its key is
+        ``key_of(sent, bus.swarm)``.
+        """
+        key = key_of(msg, self.swarm)
+        with self._lock:
+            seq = self._seq.get(key, -1) + 1
+            self._seq[key] = seq
+        sent = _numbered(msg, seq)
+        payload = encode(sent)
         pub = self._publisher(key, QOS[type(msg)])
         try:
             pub.put(payload)
@@ -208,18 +198,18 @@ class RelnavBus:
             raise BusError(f"put on {key}: {exc}") from None
         with self._lock:
             self.published += 1
-        return key
+        return sent
 
-    def publish_fix(self, fix: RelativeFix) -> str:
+    def publish_fix(self, fix: RelativeFix) -> RelativeFix:
         return self.publish(_typed(fix, RelativeFix))
 
-    def publish_state(self, state: NavState) -> str:
+    def publish_state(self, state: NavState) -> NavState:
         return self.publish(_typed(state, NavState))
 
-    def publish_scan(self, scan: Scan) -> str:
+    def publish_scan(self, scan: Scan) -> Scan:
         return self.publish(_typed(scan, Scan))
 
-    def publish_health(self, health: Health) -> str:
+    def publish_health(self, health: Health) -> Health:
         return self.publish(_typed(health, Health))
 
     def subscribe(self, *keyexprs: str, maxlen: int = 1024, expected: type | None = None,
@@ -255,6 +245,19 @@ class RelnavBus:
             self._watchers.append(w)
         return w
 
+    def drain_all(self) -> list[Received]:
+        """Every sample queued in every subscription of this bus, without waiting."""
+        with self._lock:
+            subs = list(self._subscriptions)
+        return [r for s in subs for r in s.drain()]
+
+    def probe(self, name: str) -> LinkProbe:
+        """A `LinkProbe` named ``name`` on this bus's session; closed with the bus at the latest."""
+        p = LinkProbe(self.session, self.swarm, name)
+        with self._lock:
+            self._probes.append(p)
+        return p
+
     def counters(self) -> BusCounters:
         with self._lock:
             subs = list(self._subscriptions)
@@ -274,12 +277,15 @@ class RelnavBus:
         with self._lock:
             subs, self._subscriptions = self._subscriptions, []
             watchers, self._watchers = self._watchers, []
+            probes, self._probes = self._probes, []
             tokens, self._tokens = list(self._tokens.values()), {}
             pubs, self._publishers = list(self._publishers.values()), {}
         for s in subs:
             s.close()
         for w in watchers:
             w.close()
+        for p in probes:
+            p.close()
         for t in tokens:
             t.undeclare()
         for p in pubs:

@@ -18,18 +18,9 @@ from dataclasses import dataclass
 
 import zenoh
 
-from swarm_relnav.wire import (
-    DecodeError,
-    Health,
-    Message,
-    NavState,
-    RelativeFix,
-    Scan,
-    decode,
-    valid_id,
-)
+from swarm_relnav.wire import DecodeError, Message, decode, valid_id
 
-from .keys import KeySpaceError, parse_key
+from .keys import ROOT, KeySpaceError, parse_key, topic_of
 from .queue import DropOldestQueue
 
 __all__ = ["KeyMismatchError", "Received", "SeqTracker", "Subscription", "check_key"]
@@ -41,7 +32,6 @@ class KeyMismatchError(DecodeError):
 
 _PUT = zenoh.SampleKind.PUT
 _PULL_POLL_S = 0.001
-_TYPE_TOPIC = {RelativeFix: "fix", NavState: "state", Scan: "scan", Health: "health"}
 
 
 class _DecodeMemo:
@@ -77,30 +67,23 @@ class _DecodeMemo:
 _MEMO = _DecodeMemo()
 
 
-def _topic_suffix(msg: Message) -> str:
-    # The message's own fields were validated by its constructor, so no re-validation here.
-    if type(msg) is RelativeFix:
-        return f"fix/{msg.kind}/{msg.src}/{msg.target}"
-    return f"{_TYPE_TOPIC[type(msg)]}/{msg.src}"
-
-
 def check_key(key: str, msg: Message) -> None:
     """Raise `KeyMismatchError` unless ``key`` is the key ``msg`` must be published on.
 
-    That is ``relnav/SWARM/`` + the topic part built from the message (type, src,
-    and for a fix kind and target), with SWARM any valid id.
+    That is ``relnav/SWARM/`` + `topic_of` the message (type, src, and for a fix
+    kind and target), with SWARM any valid id.
     """
-    suffix = _topic_suffix(msg)
-    if key.startswith("relnav/") and key.endswith("/" + suffix):
-        swarm = key[len("relnav/"):len(key) - len(suffix) - 1]
-        if valid_id(swarm):
+    topic = topic_of(msg)
+    root = ROOT + "/"
+    if key.startswith(root) and key.endswith("/" + topic):
+        if valid_id(key[len(root):len(key) - len(topic) - 1]):
             return
     try:
         parse_key(key)
     except KeySpaceError as exc:
         raise KeyMismatchError(str(exc)) from None
     raise KeyMismatchError(f"key {key!r}: does not match its {type(msg).__name__} "
-                           f"(expected relnav/SWARM/{suffix})")
+                           f"(expected {root}SWARM/{topic})")
 
 
 @dataclass(frozen=True)
@@ -230,6 +213,11 @@ class Subscription:
             status, lost = self.seq.update(msg.src, key, msg.seq)
             self.delivered += 1
         self.queue.put(Received(key, msg, None, t_rx, lost, status))
+
+    def matches(self, key: str) -> bool:
+        """True if a sample on the concrete ``key`` reaches this subscription."""
+        ke = zenoh.KeyExpr(key)
+        return any(zenoh.KeyExpr(e).intersects(ke) for e in self.keyexprs)
 
     @property
     def dropped(self) -> int:
