@@ -56,7 +56,7 @@ class ScannerSpec:
     encoder_std_rad: float = 0.0005
     beam: dict = field(default_factory=dict)   # BeamModel keyword arguments; {} = default
     detector: dict = field(default_factory=dict)
-    crossing: dict = field(default_factory=dict)   # swarm_relnav.crossing.CrossingConfig
+    crossing: dict = field(default_factory=dict)   # swarm_relnav.laser.crossing.CrossingConfig
     assoc_min_std_m: float = 0.5
     publish_scans: bool = False
 

@@ -17,7 +17,6 @@ from collections.abc import Callable
 import numpy as np
 
 from swarm_relnav.bus import UNNUMBERED, RelnavBus, state_subscription_key
-from swarm_relnav.crossing import CrossingAggregator, CrossingConfig, pose_cov_n
 from swarm_relnav.fix import ObserverPose
 from swarm_relnav.laser import (
     BeamModel,
@@ -27,6 +26,7 @@ from swarm_relnav.laser import (
     simulate_scan,
     simulate_sweep,
 )
+from swarm_relnav.laser.crossing import CrossingAggregator, CrossingConfig, pose_cov_n
 from swarm_relnav.laser.detect import DetectorConfig, LaserDetector
 from swarm_relnav.laser.simulate import sweep_groups
 from swarm_relnav.laser.warmup import warm_up
@@ -110,7 +110,7 @@ class UgvAgent(Agent):
                 d_b = C_nb.T @ (target - p_b)
                 # The plane contains the turret axis (z_l); face it towards the target. A
                 # dither sweeps the plane across it: each pass is a complete crossing, which
-                # also measures the target across the plane (swarm_relnav.crossing).
+                # also measures the target across the plane (swarm_relnav.laser.crossing).
                 want = math.atan2(d_b[1], d_b[0]) + s.dither_rad * math.sin(
                     2.0 * math.pi * s.dither_hz * t)
                 # A vertical plane through the target contains it both at want and want+pi.

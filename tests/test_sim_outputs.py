@@ -9,6 +9,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from agents.progress import Progress
+from agents.summary import summary_table
 from swarm_relnav.errors import InputError
 from swarm_relnav.sim.metrics import (
     CHI2_3DOF_95,
@@ -22,8 +24,6 @@ from swarm_relnav.sim.metrics import (
     validate_metrics,
     write_metrics,
 )
-from swarm_relnav.sim.progress import Progress
-from swarm_relnav.sim.summary import summary_table
 from swarm_relnav.sim.trace import FIX_COLUMNS, UAV_COLUMNS, TraceWriter, read_trace
 from swarm_relnav.wire import RelativeFix
 

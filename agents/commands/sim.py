@@ -6,11 +6,11 @@ import argparse
 from pathlib import Path
 
 from swarm_relnav.sim.metrics import write_metrics
-from swarm_relnav.sim.progress import Progress
-from swarm_relnav.sim.summary import summary_table
 
+from ..progress import Progress
 from ..runner import SwarmRunner
 from ..scenario import BUILTIN, load_scenario
+from ..summary import summary_table
 
 NAME = "sim"
 HELP = "run a scenario (default paper_circle) in the in-process swarm simulator"

@@ -8,7 +8,7 @@
     relnav/SWARM/scan/UGV_ID              Scan
     relnav/SWARM/health/AGENT_ID          Health
     relnav/SWARM/alive/ROLE/AGENT_ID      liveliness token
-    relnav/SWARM/epoch                    the swarm epoch queryable (`agents.realtime`)
+    relnav/SWARM/epoch                    queryable: the swarm epoch wall-clock agents agree on
     relnav/SWARM/probe/NAME               link probes (the simulator's start-up handshake)
 
 SWARM, SOURCE, TARGET and AGENT_ID are ids (``[A-Za-z0-9_-]{1,32}``; TARGET may be

@@ -6,6 +6,7 @@ Frames follow DESIGN §3: the scan plane is x_s–y_s, ray ``r`` at
 """
 
 from .beam import BeamModel
+from .crossing import CrossingAggregator, CrossingConfig
 from .detect import DetectorConfig, DetectorStats, LaserDetector
 from .geometry import ScanGeometry
 from .mount import TurretMotion, TurretMount
@@ -16,6 +17,8 @@ from .targets import UAV_SIZE_M, Cuboid
 
 __all__ = [
     "BeamModel",
+    "CrossingAggregator",
+    "CrossingConfig",
     "Cuboid",
     "DetectorConfig",
     "DetectorStats",

@@ -40,8 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .wire import RelativeFix
+from ..errors import InputError
+from ..wire import RelativeFix
 
 __all__ = ["CrossingConfig", "CrossingAggregator", "pose_cov_n"]
 
