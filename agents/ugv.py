@@ -5,7 +5,8 @@ Each 25 ms sweep is simulated ray by ray at the ray's own instant
 other rovers and the ground. The rover's pose estimate (what it believes,
 with the uncertainty it reports) goes into the frame chain of the fix; the
 turret is fixed, rotates at a constant rate, or steers its plane towards the
-predicted position of the UAV from the UAV's own NavState broadcast.
+predicted position of the nearest UAV from its own NavState broadcast
+(`swarm_relnav.laser.tracking`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,12 @@ from swarm_relnav.laser import (
 from swarm_relnav.laser.crossing import CrossingAggregator, CrossingConfig, pose_cov_n
 from swarm_relnav.laser.detect import DetectorConfig, LaserDetector
 from swarm_relnav.laser.simulate import sweep_groups
+from swarm_relnav.laser.tracking import (
+    TrackingConfig,
+    TurretTracker,
+    nearest_predicted,
+    wrap_rad,
+)
 from swarm_relnav.laser.warmup import warm_up
 from swarm_relnav.rotation import dcm_to_quat, quat_to_dcm, rotvec_to_dcm
 from swarm_relnav.wire import NavState, Scan
@@ -44,10 +51,6 @@ log = logging.getLogger(__name__)
 
 SCAN_PERIOD_S = SWEEP_GRID_S
 _CENTRE_COMMON_VAR_M2 = 0.03**2   # centre-model error common to a crossing's scans
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 class UgvAgent(Agent):
@@ -76,7 +79,9 @@ class UgvAgent(Agent):
             CrossingConfig, dict(s.crossing), f"{where}.crossing"))
         self.pos_err_n, self.att_err_n = world.ugv_pose_err[spec.id]
         self.C_err = rotvec_to_dcm(self.att_err_n)
-        self.phi_s = s.phi0_rad
+        self.tracker = TurretTracker(TrackingConfig(
+            s.slew_rad_s, SCAN_PERIOD_S, s.dither_rad, s.dither_hz), s.phi0_rad) \
+            if s.turret == "track" else None
         self.states = self.inbox(state_subscription_key(bus.swarm), expected=NavState)
         # The rover's belief of its own pose: the scenario's truth plus a drawn error, or
         # what its autopilot reports (`agents.mavlink_imu.MavlinkPose`).
@@ -101,37 +106,14 @@ class UgvAgent(Agent):
     def _turret_angle(self, t: float) -> float:
         s = self.spec.scanner
         if s.turret == "rotate":
-            return _wrap(s.phi0_rad + s.rate_rad_s * t)
-        if s.turret == "track":
-            target = self._track_target(t)
+            return wrap_rad(s.phi0_rad + s.rate_rad_s * t)
+        if self.tracker is not None:
+            target = nearest_predicted(self.uav_states.values(), t, self.traj.p_n(t))
             if target is not None:
-                p_b = self.traj.p_n(t) + self.pos_err_n
-                C_nb = self.C_err @ self.traj.C_nb(t)
-                d_b = C_nb.T @ (target - p_b)
-                # The plane contains the turret axis (z_l); face it towards the target. A
-                # dither sweeps the plane across it: each pass is a complete crossing, which
-                # also measures the target across the plane (swarm_relnav.laser.crossing).
-                want = math.atan2(d_b[1], d_b[0]) + s.dither_rad * math.sin(
-                    2.0 * math.pi * s.dither_hz * t)
-                # A vertical plane through the target contains it both at want and want+pi.
-                err = _wrap(want - self.phi_s)
-                if abs(err) > math.pi / 2:
-                    err = _wrap(err - math.pi)
-                step = s.slew_rad_s * SCAN_PERIOD_S
-                self.phi_s = _wrap(self.phi_s + max(-step, min(step, err)))
-            return self.phi_s
+                self.tracker.steer(t, target, self.traj.p_n(t) + self.pos_err_n,
+                                   self.C_err @ self.traj.C_nb(t))
+            return self.tracker.phi_s_rad
         return s.phi0_rad
-
-    def _track_target(self, t: float) -> np.ndarray | None:
-        """Predicted position of the nearest UAV that broadcast a state."""
-        best, best_d = None, math.inf
-        p_me = self.traj.p_n(t)
-        for st in self.uav_states.values():
-            p = st.p_n + st.v_n * (t - st.t)
-            d = float(np.linalg.norm(p - p_me))
-            if d < best_d:
-                best, best_d = p, d
-        return best
 
     def skip_to(self, t_s: float) -> None:
         """Start scanning at ``t_s``: a rover process that starts (or restarts) late has no
