@@ -1,4 +1,4 @@
-"""An agent's own sensors from its autopilot over MAVLink (issue 7): the UAV's IMU
+"""An agent's own sensors from its autopilot over MAVLink: the UAV's IMU
 (``--imu mavlink``) and the rover's pose (``--pose local_position_ned|global_position_int``).
 
 `MavlinkImu` offers the same ``until(t_end_s)`` as the simulated IMU, fed by the

@@ -62,10 +62,9 @@ def test_sim_command_user_errors_are_one_line(tmp_path, capsys):
 def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
     """DESIGN.md section 6: 3D RMS <= 0.5 m, max <= 1.5 m, NEES in95 >= 0.85 (10 seeds).
 
-    Measured: RMS 0.08-0.18 m, max 0.19-0.65 m, NEES in95 0.94-1.00. Before the
-    filter levelled to second order (`swarm_relnav.ekf`), seed 1 failed (RMS 0.92 m,
-    max 3.0 m, NEES 0.40): its large horizontal turn-on bias (47 mg) left a 1 mg
-    vertical bias error after the yaw turn that the filter believed known to 0.08 mg.
+    Seed 1 draws a large horizontal turn-on bias (47 mg): after the yaw turn the
+    filter's second-order levelling (`swarm_relnav.ekf`) must keep the vertical bias
+    error it leaves consistent with the filter's belief.
     """
     rows = []
     for seed in range(1, 11):
@@ -82,7 +81,7 @@ def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
 
 @pytest.mark.slow
 def test_turret_tracking_gives_steady_fixes_and_beats_the_fixed_plane(tmp_path):
-    """Issue 8: fixes at >= 5 Hz and 3D RMS <= 0.2 m with the tracking turret."""
+    """Fixes at >= 5 Hz and 3D RMS <= 0.2 m with the tracking turret."""
     for seed in (1, 2):
         doc = _run(tmp_path / str(seed), name="turret_tracking", duration=60.0, seed=seed)
         u = doc["uavs"]["uav1"]

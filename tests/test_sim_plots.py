@@ -122,17 +122,18 @@ def test_every_axis_is_labelled_with_units_and_the_papers_curves_are_there(trace
                                                                             monkeypatch):
     """Axes with data carry labels with units and a legend; Fig. 8's three paths, Fig. 9's band."""
     import re
+    from pathlib import Path
 
-    from swarm_relnav.sim import plots
+    from matplotlib.figure import Figure
 
     figs = {}
-    real_save = plots._save
+    real_savefig = Figure.savefig
 
-    def keep(fig, path):
-        figs[path.name] = fig
-        return real_save(fig, path)
+    def keep(fig, path, *args, **kwargs):
+        figs[Path(path).name] = fig
+        return real_savefig(fig, path, *args, **kwargs)
 
-    monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setattr(Figure, "savefig", keep)
     make_plots(traces[0], tmp_path, "paper_circle", {"ugvs": {"ugv1": [0.0, 0.0, 0.0]}})
     unit = re.compile(r"\(.+\)")
     for name, fig in figs.items():

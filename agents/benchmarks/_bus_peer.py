@@ -37,13 +37,13 @@ def main(mode: str, endpoint: str) -> int:
     consumed: dict[int, float] = {}
     times: list[float] = []
     conf = zenoh_config("peer", connect=[endpoint], listen=["tcp/127.0.0.1:0"])
-    with RelnavBus.open(conf, clock=time.monotonic) as bus:
+    with zenoh.open(conf) as session, RelnavBus(session, clock=time.monotonic) as bus:
         def on_raw(sample: zenoh.Sample) -> None:
             t = time.monotonic()
             raw_rx[struct.unpack_from("<Q", sample.payload.to_bytes())[0]] = t
 
-        ctl = bus.session.declare_subscriber(CTL_KEY, lambda s: done.set())
-        raw = bus.session.declare_subscriber(RAW_KEY, on_raw) if mode == "latency" else None
+        ctl = session.declare_subscriber(CTL_KEY, lambda s: done.set())
+        raw = session.declare_subscriber(RAW_KEY, on_raw) if mode == "latency" else None
         sub = bus.subscribe_fixes(TARGET, maxlen=1_000_000)
         print("ready", flush=True)
         while not done.is_set() or len(sub.queue):

@@ -3,7 +3,10 @@
 The latency and throughput rows use two processes over loopback TCP: this one
 publishes, ``agents/benchmarks/_bus_peer.py`` subscribes. Both run on one
 machine, so their CLOCK_MONOTONIC (``time.monotonic``) agree and one-way
-latency is receive time minus the send time carried in the message.
+latency is receive time minus the send time carried in the message. Each
+process opens one Zenoh session and runs a `RelnavBus` over it; the raw rows
+and the control key use that same session directly, so raw and bus samples
+share one link.
 """
 
 from __future__ import annotations
@@ -73,8 +76,8 @@ class _Peer:
         self.p.wait()
 
 
-def _wait_matched(bus: RelnavBus, key: str, timeout_s: float = 10.0) -> None:
-    pub = bus.session.declare_publisher(key)
+def _wait_matched(session: zenoh.Session, key: str, timeout_s: float = 10.0) -> None:
+    pub = session.declare_publisher(key)
     deadline = time.monotonic() + timeout_s
     while not pub.matching_status.matching:
         if time.monotonic() > deadline:
@@ -83,10 +86,10 @@ def _wait_matched(bus: RelnavBus, key: str, timeout_s: float = 10.0) -> None:
     pub.undeclare()
 
 
-def _done(bus: RelnavBus) -> None:
+def _done(session: zenoh.Session) -> None:
     # Same priority as fixes, so "done" cannot overtake the last fixes in another queue.
     time.sleep(0.2)
-    bus.session.put("bench/ctl", b"done", priority=zenoh.Priority.REAL_TIME)
+    session.put("bench/ctl", b"done", priority=zenoh.Priority.REAL_TIME)
 
 
 def _pct(x: list[float], q: float) -> float:
@@ -110,10 +113,10 @@ def _bus_latency() -> list[Row]:
     pad = bytes(len(encode(_fix(0, 0.0))) - 8)  # raw payload as long as a fix
     raw_sent: dict[int, float] = {}
     bus_sent: dict[int, float] = {}
-    with RelnavBus.open(conf) as bus, _Peer("latency", ep) as peer:
+    with zenoh.open(conf) as session, RelnavBus(session) as bus, _Peer("latency", ep) as peer:
         for k in (key, "bench/raw", "bench/ctl"):
-            _wait_matched(bus, k)
-        raw_pub = bus.session.declare_publisher("bench/raw", express=True)
+            _wait_matched(session, k)
+        raw_pub = session.declare_publisher("bench/raw", express=True)
         for r in range(LATENCY_ROUNDS):
             for i in range(r * LATENCY_BLOCK, (r + 1) * LATENCY_BLOCK):
                 payload = struct.pack("<Q", i) + pad
@@ -125,7 +128,7 @@ def _bus_latency() -> list[Row]:
                 bus_sent[seq] = time.monotonic()
                 bus.publish_fix(fix)
                 time.sleep(LATENCY_PERIOD_S)
-        _done(bus)
+        _done(session)
         res = peer.result()
         raw_pub.undeclare()
     raw_ms = _latencies_ms(raw_sent, res["raw_rx"])
@@ -146,15 +149,16 @@ def _bus_latency() -> list[Row]:
 def _bus_throughput() -> list[Row]:
     ep = f"tcp/127.0.0.1:{_free_port()}"
     conf = zenoh_config("peer", listen=[ep])
-    with RelnavBus.open(conf) as bus, _Peer("throughput", ep) as peer:
-        _wait_matched(bus, fix_key("laser", "ugv1", "uav1"))
-        _wait_matched(bus, "bench/ctl")
+    with zenoh.open(conf) as session, RelnavBus(session) as bus, \
+            _Peer("throughput", ep) as peer:
+        _wait_matched(session, fix_key("laser", "ugv1", "uav1"))
+        _wait_matched(session, "bench/ctl")
         seq = 0
         deadline = time.monotonic() + THROUGHPUT_S
         while time.monotonic() < deadline:
             bus.publish_fix(_fix(seq, 0.0))
             seq += 1
-        _done(bus)
+        _done(session)
         res = peer.result()
     span_s = res["last_s"] - res["first_s"]
     rate = (res["delivered"] - 1) / span_s if span_s > 0 else 0.0
