@@ -129,12 +129,12 @@ class SwarmRunner:
         self._open_buses(len(specs))
         buses = iter(self.buses)
         for g in sc.ugvs:
-            self.phase_a.append(UgvAgent(g, sc, w, next(buses), seed, observer=self._on_scan))
+            self.phase_a.append(UgvAgent(g, sc, w, next(buses), seed, observer=self.on_scan))
             self.ugv_metrics[g.id] = UgvMetrics()
         for b in sc.beacons:
             self.phase_a.append(BeaconAgent(b, sc, w, next(buses), seed))
         for u in sc.uavs:
-            agent = UavAgent(u, sc, w, next(buses), seed, observer=self._on_state)
+            agent = UavAgent(u, sc, w, next(buses), seed, observer=self.on_state)
             self.phase_b.append(agent)
             self.uav_metrics[u.id] = UavMetrics(agent.aiding.config.kinds, agent.aiding.mode)
         for a in self.agents:
@@ -213,8 +213,10 @@ class SwarmRunner:
         self._pub_time.clear()
 
     # -------------------------------------------------------- observers
-    def _on_scan(self, agent: UgvAgent, scan, pose, fixes: list[RelativeFix],
-                 per_scan: list[RelativeFix]) -> None:
+    # The agents' observers, bound when `run` builds them: a caller may wrap either one
+    # (assign a callable with the same arguments before `run`) to look at a run as it goes.
+    def on_scan(self, agent: UgvAgent, scan, pose, fixes: list[RelativeFix],
+                per_scan: list[RelativeFix]) -> None:
         """Metrics of the published fixes; hit points of this scan's detections (trace)."""
         m = self.ugv_metrics[agent.id]
         m.add_scan()
@@ -222,7 +224,8 @@ class SwarmRunner:
             self.tracer.detections(agent, scan, pose, per_scan)
         score_fixes(self.world, m, fixes)
 
-    def _on_state(self, agent: UavAgent, t: float) -> None:
+    def on_state(self, agent: UavAgent, t: float) -> None:
+        """A UAV's state output at ``t``: its errors against truth into metrics and trace."""
         p_true, nees = sample_uav(self.world, self.uav_metrics[agent.id], agent, t)
         if self.tracer is not None:
             self.tracer.uav_sample(agent, t, p_true, nees)

@@ -170,7 +170,7 @@ class UgvAgent(Agent):
         return None if s is None else (np.asarray(s.p_n), np.asarray(s.v_n),
                                        quat_to_dcm(np.asarray(s.q_nb)))
 
-    def _pose(self, t: float, phi: float,
+    def believed_pose(self, t: float, phi: float,
               truth: tuple[np.ndarray, np.ndarray] | None = None) -> ObserverPose:
         """What the rover believes of its pose at ``t`` (truth plus its own error).
 
@@ -213,11 +213,11 @@ class UgvAgent(Agent):
         tm = t0 + self._mid_s
         if self._static:
             true_pose = self._true_pose(phi)
-            pose = self._pose(tm, phi)
+            pose = self.believed_pose(tm, phi)
         else:
             p_mid, C_mid = w.sweep_truth(self.id, t0, (self._mid_s,))
             true_pose = mount.scanner_pose(p_mid[0], C_mid[0], phi)
-            pose = self._pose(tm, phi, (p_mid[0], C_mid[0]))
+            pose = self.believed_pose(tm, phi, (p_mid[0], C_mid[0]))
         near = self._near_uavs(t0, *true_pose)
         if self._static and not near:
             exact = self._static_ranges.get(phi)

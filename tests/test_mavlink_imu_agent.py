@@ -90,7 +90,7 @@ def test_ugv_agent_takes_its_pose_from_its_autopilot():
                   repr(offset_s), "--position-rate", "10", "--origin",
                   *map(str, sc.origin_lla)) as proc:
             time.sleep(2.3)
-            believed = ugv._pose(clock(), 0.0)
+            believed = ugv.believed_pose(clock(), 0.0)
             s = pose.latest      # the sample the rover believed
             sent = result(proc)
     finally:

@@ -193,7 +193,7 @@ def test_swarm_large_keeps_every_filter_healthy():
     runner = SwarmRunner(sc, out_dir=None, trace=False)
     worst = {"asym": 0.0, "dq": 0.0}
     checks = []
-    record = runner._on_state
+    record = runner.on_state
 
     def on_state(agent, t):
         record(agent, t)
@@ -204,7 +204,7 @@ def test_swarm_large_keeps_every_filter_healthy():
             worst["asym"], worst["dq"] = max(worst["asym"], asym), max(worst["dq"], dq)
             checks.append(float(np.linalg.eigvalsh(agent.ekf.P).min()))
 
-    runner._on_state = on_state
+    runner.on_state = on_state
     result = runner.run()
     uavs = result.metrics["uavs"]
     print(f"swarm_large {duration_s:.0f} s: {len(checks)} filter checks, max |P-P^T|/max|P| "

@@ -212,9 +212,9 @@ def test_bus_seq_tracker_memory_is_bounded_under_rotating_sender_ids():
         tracemalloc.stop()
     grown = mem[40000] - mem[20000]
     print(f"SeqTracker: {grown} B more after 20,000 more sender ids "
-          f"({len(tracker._last)} streams kept)")
+          f"({tracker.streams} streams kept)")
     assert grown < 10e3
-    assert len(tracker._last) <= tracker.max_streams
+    assert tracker.streams <= tracker.max_streams
 
 
 GENUINE_RADIO = "as4-0123456789ab"

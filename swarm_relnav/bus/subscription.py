@@ -125,6 +125,11 @@ class SeqTracker:
         self.out_of_order = 0
         self.restarts = 0
 
+    @property
+    def streams(self) -> int:
+        """Number of (sender, key) pairs remembered (at most ``max_streams``)."""
+        return len(self._last)
+
     def update(self, src: str, key: str, seq: int) -> tuple[str, int]:
         """Record ``seq``; returns (status, number lost before it)."""
         last = self._last.get((src, key))
