@@ -64,7 +64,7 @@ class RunResult:
 
 
 def free_loopback_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago (see `SwarmRunner` for the race)."""
+    """A TCP port on 127.0.0.1 that was free when asked (another socket may take it first)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
