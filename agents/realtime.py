@@ -46,11 +46,11 @@ from dataclasses import dataclass
 
 import zenoh
 
-from swarm_relnav.bus import swarm_keyexpr
+from swarm_relnav.bus import epoch_key
 from swarm_relnav.errors import ConfigError
 
-__all__ = ["SwarmClock", "EpochService", "Agreement", "epoch_key", "query_epochs",
-           "agree_epoch", "RealtimeLoop", "LoopStats", "ScenarioMismatchError"]
+__all__ = ["SwarmClock", "EpochService", "Agreement", "query_epochs", "agree_epoch",
+           "RealtimeLoop", "LoopStats", "ScenarioMismatchError"]
 
 log = logging.getLogger(__name__)
 
@@ -59,11 +59,6 @@ _QUERY_PERIOD_S = 0.25
 
 class ScenarioMismatchError(ConfigError):
     """Another agent of the run answered with a different resolved scenario."""
-
-
-def epoch_key(swarm: str) -> str:
-    """``relnav/SWARM/epoch``."""
-    return swarm_keyexpr(swarm)[:-2] + "epoch"
 
 
 class SwarmClock:

@@ -30,9 +30,9 @@ import numpy as np
 
 from swarm_relnav.aiding import AidingConfig
 from swarm_relnav.config import Where, dumps, param, read_config, to_table
-from swarm_relnav.crossing import CrossingConfig
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.laser import BeamModel
+from swarm_relnav.laser.crossing import CrossingConfig
 from swarm_relnav.laser.detect import DetectorConfig
 from swarm_relnav.radio import LeapfrogSchedule, MultilatConfig, RadioFault, RangingConfig
 

@@ -5,20 +5,19 @@ Each 25 ms sweep is simulated ray by ray at the ray's own instant
 other rovers and the ground. The rover's pose estimate (what it believes,
 with the uncertainty it reports) goes into the frame chain of the fix; the
 turret is fixed, rotates at a constant rate, or steers its plane towards the
-predicted position of the UAV from the UAV's own NavState broadcast.
+predicted position of the nearest UAV from its own NavState broadcast
+(`swarm_relnav.laser.tracking`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from collections.abc import Callable
 
 import numpy as np
 
-from swarm_relnav.bus import RelnavBus, fix_key
-from swarm_relnav.crossing import CrossingAggregator, pose_cov_n
+from swarm_relnav.bus import UNNUMBERED, RelnavBus, state_subscription_key
 from swarm_relnav.fix import ObserverPose
 from swarm_relnav.laser import (
     LaserScan,
@@ -27,8 +26,15 @@ from swarm_relnav.laser import (
     simulate_scan,
     simulate_sweep,
 )
+from swarm_relnav.laser.crossing import CrossingAggregator, pose_cov_n
 from swarm_relnav.laser.detect import LaserDetector
 from swarm_relnav.laser.simulate import sweep_groups
+from swarm_relnav.laser.tracking import (
+    TrackingConfig,
+    TurretTracker,
+    nearest_predicted,
+    wrap_rad,
+)
 from swarm_relnav.laser.warmup import warm_up
 from swarm_relnav.rotation import dcm_to_quat, quat_to_dcm, rotvec_to_dcm
 from swarm_relnav.wire import NavState, Scan
@@ -43,10 +49,6 @@ log = logging.getLogger(__name__)
 
 SCAN_PERIOD_S = SWEEP_GRID_S
 _CENTRE_COMMON_VAR_M2 = 0.03**2   # centre-model error common to a crossing's scans
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 class UgvAgent(Agent):
@@ -68,8 +70,10 @@ class UgvAgent(Agent):
         self.aggregator = CrossingAggregator(s.crossing)
         self.pos_err_n, self.att_err_n = world.ugv_pose_err[spec.id]
         self.C_err = rotvec_to_dcm(self.att_err_n)
-        self.phi_s = s.phi0_rad
-        self.states = self.inbox(f"relnav/{bus.swarm}/state/*", expected=NavState)
+        self.tracker = TurretTracker(TrackingConfig(
+            s.slew_rad_s, SCAN_PERIOD_S, s.dither_rad, s.dither_hz), s.phi0_rad) \
+            if s.turret == "track" else None
+        self.states = self.inbox(state_subscription_key(bus.swarm), expected=NavState)
         # The rover's belief of its own pose: the scenario's truth plus a drawn error, or
         # what its autopilot reports (`agents.mavlink_imu.MavlinkPose`).
         self.pose_source = pose_source
@@ -85,8 +89,6 @@ class UgvAgent(Agent):
         self.uav_states: dict[str, NavState] = {}
         self.observer = observer          # called with (agent, scan, fixes)
         self._next_scan_t = 0.0
-        self._state_key = f"relnav/{bus.swarm}/state/{spec.id}"
-        self._scan_key = f"relnav/{bus.swarm}/scan/{spec.id}"
         self._state_next_t = 0.0
         self.scans = 0
         self.fixes_published = 0
@@ -95,37 +97,14 @@ class UgvAgent(Agent):
     def _turret_angle(self, t: float) -> float:
         s = self.spec.scanner
         if s.turret == "rotate":
-            return _wrap(s.phi0_rad + s.rate_rad_s * t)
-        if s.turret == "track":
-            target = self._track_target(t)
+            return wrap_rad(s.phi0_rad + s.rate_rad_s * t)
+        if self.tracker is not None:
+            target = nearest_predicted(self.uav_states.values(), t, self.traj.p_n(t))
             if target is not None:
-                p_b = self.traj.p_n(t) + self.pos_err_n
-                C_nb = self.C_err @ self.traj.C_nb(t)
-                d_b = C_nb.T @ (target - p_b)
-                # The plane contains the turret axis (z_l); face it towards the target. A
-                # dither sweeps the plane across it: each pass is a complete crossing, which
-                # also measures the target across the plane (swarm_relnav.crossing).
-                want = math.atan2(d_b[1], d_b[0]) + s.dither_rad * math.sin(
-                    2.0 * math.pi * s.dither_hz * t)
-                # A vertical plane through the target contains it both at want and want+pi.
-                err = _wrap(want - self.phi_s)
-                if abs(err) > math.pi / 2:
-                    err = _wrap(err - math.pi)
-                step = s.slew_rad_s * SCAN_PERIOD_S
-                self.phi_s = _wrap(self.phi_s + max(-step, min(step, err)))
-            return self.phi_s
+                self.tracker.steer(t, target, self.traj.p_n(t) + self.pos_err_n,
+                                   self.C_err @ self.traj.C_nb(t))
+            return self.tracker.phi_s_rad
         return s.phi0_rad
-
-    def _track_target(self, t: float) -> np.ndarray | None:
-        """Predicted position of the nearest UAV that broadcast a state."""
-        best, best_d = None, math.inf
-        p_me = self.traj.p_n(t)
-        for st in self.uav_states.values():
-            p = st.p_n + st.v_n * (t - st.t)
-            d = float(np.linalg.norm(p - p_me))
-            if d < best_d:
-                best, best_d = p, d
-        return best
 
     def skip_to(self, t_s: float) -> None:
         """Start scanning at ``t_s``: a rover process that starts (or restarts) late has no
@@ -166,15 +145,10 @@ class UgvAgent(Agent):
                 _CENTRE_COMMON_VAR_M2 * np.eye(3)
             closed += self.aggregator.add(fx, C_ns[:, 2], common)
         closed += self.aggregator.flush(t0)
-        out = []
-        for fx in closed:
-            key = fix_key(fx.kind, fx.src, fx.target, self.bus.swarm)
-            fx = dataclasses.replace(fx, seq=self.next_seq(key))
-            self.publish(fx)
-            out.append(fx)
+        out = [self.publish(fx) for fx in closed]
         self.fixes_published += len(out)
         if s.scanner.publish_scans:
-            self.publish(Scan(self.id, self.next_seq(self._scan_key), t0, scan.to_ranges_mm(),
+            self.publish(Scan(self.id, UNNUMBERED, t0, scan.to_ranges_mm(),
                               self.geometry.theta1_rad, self.geometry.dtheta_rad, phi))
         if self.observer is not None:
             self.observer(self, scan, pose, out, fixes)
@@ -187,7 +161,7 @@ class UgvAgent(Agent):
         return None if s is None else (np.asarray(s.p_n), np.asarray(s.v_n),
                                        quat_to_dcm(np.asarray(s.q_nb)))
 
-    def _pose(self, t: float, phi: float,
+    def believed_pose(self, t: float, phi: float,
               truth: tuple[np.ndarray, np.ndarray] | None = None) -> ObserverPose:
         """What the rover believes of its pose at ``t`` (truth plus its own error).
 
@@ -230,11 +204,11 @@ class UgvAgent(Agent):
         tm = t0 + self._mid_s
         if self._static:
             true_pose = self._true_pose(phi)
-            pose = self._pose(tm, phi)
+            pose = self.believed_pose(tm, phi)
         else:
             p_mid, C_mid = w.sweep_truth(self.id, t0, (self._mid_s,))
             true_pose = mount.scanner_pose(p_mid[0], C_mid[0], phi)
-            pose = self._pose(tm, phi, (p_mid[0], C_mid[0]))
+            pose = self.believed_pose(tm, phi, (p_mid[0], C_mid[0]))
         near = self._near_uavs(t0, *true_pose)
         if self._static and not near:
             exact = self._static_ranges.get(phi)
@@ -295,7 +269,7 @@ class UgvAgent(Agent):
             q = dcm_to_quat(self.C_err @ self.traj.C_nb(t))
             if self._static:
                 self._still_state = (p, v, q)
-        self.publish(NavState(self.id, self.next_seq(self._state_key), t, "ugv", p, v, q,
+        self.publish(NavState(self.id, UNNUMBERED, t, "ugv", p, v, q,
                               np.full(3, self.spec.pos_std_m), "none"))
 
     def health(self) -> dict[str, str]:

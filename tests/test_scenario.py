@@ -8,9 +8,9 @@ import pytest
 
 from agents.commands.agent import _uav_link
 from agents.scenario import BUILTIN, ScannerSpec, load_scenario
-from swarm_relnav.crossing import CrossingConfig
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.laser import BeamModel
+from swarm_relnav.laser.crossing import CrossingConfig
 from swarm_relnav.laser.detect import DetectorConfig
 from swarm_relnav.mavlink import RawImuScale
 

@@ -62,10 +62,9 @@ def test_sim_command_user_errors_are_one_line(tmp_path, capsys):
 def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
     """DESIGN.md section 6: 3D RMS <= 0.5 m, max <= 1.5 m, NEES in95 >= 0.85 (10 seeds).
 
-    Measured: RMS 0.08-0.18 m, max 0.19-0.65 m, NEES in95 0.94-1.00. Before the
-    filter levelled to second order (`swarm_relnav.ekf`), seed 1 failed (RMS 0.92 m,
-    max 3.0 m, NEES 0.40): its large horizontal turn-on bias (47 mg) left a 1 mg
-    vertical bias error after the yaw turn that the filter believed known to 0.08 mg.
+    Seed 1 draws a large horizontal turn-on bias (47 mg): after the yaw turn the
+    filter's second-order levelling (`swarm_relnav.ekf`) must keep the vertical bias
+    error it leaves consistent with the filter's belief.
     """
     from agents.campaign import run_seeds
 
@@ -84,7 +83,7 @@ def test_paper_circle_accuracy_over_ten_seeds(tmp_path):
 
 @pytest.mark.slow
 def test_turret_tracking_gives_steady_fixes_and_beats_the_fixed_plane(tmp_path):
-    """Issue 8: fixes at >= 5 Hz and 3D RMS <= 0.2 m with the tracking turret."""
+    """Fixes at >= 5 Hz and 3D RMS <= 0.2 m with the tracking turret."""
     from agents.campaign import run_seeds
 
     for seed, doc in zip((1, 2), run_seeds("turret_tracking", (1, 2), tmp_path, duration_s=60.0),
@@ -103,7 +102,7 @@ def test_a_port_taken_before_zenoh_binds_it_is_replaced(monkeypatch):
 
     import agents.runner as runner
 
-    real, drawn, held = runner._free_port, [], []
+    real, drawn, held = runner.free_loopback_port, [], []
 
     def draw():
         port = real()
@@ -115,7 +114,7 @@ def test_a_port_taken_before_zenoh_binds_it_is_replaced(monkeypatch):
             held.append(s)
         return port
 
-    monkeypatch.setattr(runner, "_free_port", draw)
+    monkeypatch.setattr(runner, "free_loopback_port", draw)
     try:
         sc = load_scenario("leapfrog_fallback").with_duration(1.0)
         doc = SwarmRunner(sc, 1).run().metrics

@@ -7,12 +7,12 @@ from dataclasses import replace
 from pathlib import Path
 
 from swarm_relnav.sim.metrics import build_series, write_metrics, write_series
-from swarm_relnav.sim.progress import Progress
-from swarm_relnav.sim.summary import summary_table
 
 from ..overrides import overrides_from_args
+from ..progress import Progress
 from ..runner import SwarmRunner
 from ..scenario import BUILTIN, load_scenario, write_resolved_scenario
+from ..summary import summary_table
 
 NAME = "sim"
 HELP = "run a scenario (default paper_circle) in the in-process swarm simulator"
