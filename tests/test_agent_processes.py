@@ -9,16 +9,10 @@ agreement, the wall-clock loop and the argument errors are tested in-process.
 from __future__ import annotations
 
 import json
-import os
-import queue
-import re
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,70 +22,14 @@ from agents.realtime import EpochService, RealtimeLoop, SwarmClock, agree_epoch,
 from agents.scenario import load_scenario
 from agents.world import World
 from swarm_relnav.bus import RelnavBus, zenoh_config
-from tests.conftest import free_tcp_port, free_udp_port
-
-REPO = Path(__file__).resolve().parents[1]
-PAPER = REPO / "configs" / "scenarios" / "paper_circle.toml"
-START_RE = re.compile(r"agent (\S+) \((\w+)\) epoch ([0-9.]+) \((.+)\) speed (\S+)")
-
-
-def short_paper(tmp_path: Path, duration_s: float, seed: int) -> Path:
-    """paper_circle with another duration and seed (the flight is shaped to the duration)."""
-    text = PAPER.read_text(encoding="utf-8")
-    text, n1 = re.subn(r"^duration_s = .*$", f"duration_s = {duration_s}", text, flags=re.M)
-    text, n2 = re.subn(r"^seed = .*$", f"seed = {seed}", text, flags=re.M)
-    assert n1 == n2 == 1
-    path = tmp_path / f"paper_{duration_s:g}s.toml"
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-class Proc:
-    """A `python -m agents ...` child; stdout lines read by a thread; killed if still running."""
-
-    def __init__(self, *args: str) -> None:
-        env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
-        self.p = subprocess.Popen([sys.executable, "-m", "agents", *args], cwd=REPO, env=env,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.seen: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.p.stdout:
-            self.lines.put(line.rstrip("\n"))
-
-    def expect(self, pattern: str, timeout_s: float = 20.0) -> re.Match:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                break
-            self.seen.append(line)
-            m = re.search(pattern, line)
-            if m:
-                return m
-        self.kill()
-        raise AssertionError(f"no line matching {pattern!r} from {self.p.args}; stdout "
-                             f"{self.seen}, stderr {self.p.stderr.read()[-2000:]}")
-
-    def wait(self, timeout_s: float) -> int:
-        try:
-            return self.p.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            self.kill()
-            raise AssertionError(f"{self.p.args} still running after {timeout_s} s") from None
-
-    def kill(self) -> None:
-        if self.p.poll() is None:
-            self.p.kill()
-            self.p.wait()
-
-
-def stop_all(procs: list[Proc]) -> None:
-    for pr in procs:
-        pr.kill()
+from tests.conftest import (
+    AGENT_START_RE,
+    AGENTS,
+    free_tcp_port,
+    free_udp_port,
+    short_paper,
+    wait_until,
+)
 
 
 # ------------------------------------------------------------------------- processes
@@ -136,7 +74,7 @@ class MavlinkSink:
 
 @pytest.mark.processes
 @pytest.mark.slow
-def test_router_ugv_uav_processes_fly_the_paper_scenario(tmp_path):
+def test_router_ugv_uav_processes_fly_the_paper_scenario(tmp_path, spawn):
     """Given a router and a UGV and a UAV agent as three processes in client mode at 5x,
     when they run a 30 s paper_circle (seed 3) agreeing on the epoch over Zenoh,
     then the UAV fuses the UGV's laser fixes, its 3D error stays within 1 m,
@@ -145,26 +83,22 @@ def test_router_ugv_uav_processes_fly_the_paper_scenario(tmp_path):
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
     out = tmp_path / "out"
-    procs: list[Proc] = []
     sink = MavlinkSink()
     try:
-        router = Proc("router", "--listen", ep)
-        procs.append(router)
+        router = spawn([*AGENTS, "router", "--listen", ep])
         router.expect(r"^router \S+ listening on")
         common = ["--scenario", str(sc_path), "--speed", "5", "--mode", "client",
                   "--connect", ep, "--start-in", "3", "--out", str(out)]
-        ugv = Proc("agent", "ugv", "--id", "ugv1", *common)
-        uav = Proc("agent", "uav", "--id", "uav1", *common,
-                   "--mavlink", f"udpout:127.0.0.1:{sink.port}")
-        procs += [ugv, uav]
-        starts = [ugv.expect(START_RE.pattern), uav.expect(START_RE.pattern)]
+        ugv = spawn([*AGENTS, "agent", "ugv", "--id", "ugv1", *common])
+        uav = spawn([*AGENTS, "agent", "uav", "--id", "uav1", *common,
+                     "--mavlink", f"udpout:127.0.0.1:{sink.port}"])
+        starts = [ugv.expect(AGENT_START_RE.pattern), uav.expect(AGENT_START_RE.pattern)]
         assert starts[0].group(3) == starts[1].group(3), "agents on different epochs"
         assert sorted(m.group(4).split()[0] for m in starts) == ["adopted", "opened"]
         for pr in (ugv, uav):
             pr.expect(r"done at t=30\.000 s", timeout_s=40.0)
             assert pr.wait(10.0) == 0
     finally:
-        stop_all(procs)
         sink.close()
     uav_doc = json.loads((out / "metrics-uav1.json").read_text())
     ugv_doc = json.loads((out / "metrics-ugv1.json").read_text())
@@ -191,33 +125,29 @@ def test_router_ugv_uav_processes_fly_the_paper_scenario(tmp_path):
 
 @pytest.mark.processes
 @pytest.mark.slow
-def test_sigint_stops_an_agent_with_exit_0_and_its_token_goes(tmp_path):
+def test_sigint_stops_an_agent_with_exit_0_and_its_token_goes(spawn):
     """Given a UGV agent in peer mode and a watcher session connected to it,
     when the agent gets SIGINT, then it exits 0 within 5 s and the watcher sees it leave."""
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
-    agent = Proc("agent", "ugv", "--id", "ugv1", "--scenario", "paper_circle", "--listen", ep,
-                 "--epoch", f"{time.time():.3f}")
-    try:
-        agent.expect(START_RE.pattern)
-        with RelnavBus.open(zenoh_config("peer", connect=[ep])) as bus:
-            watcher = bus.watch_alive()
-            ev = watcher.get(timeout=10.0)
-            assert ev is not None and (ev.event, ev.role, ev.agent_id) == ("join", "ugv", "ugv1")
-            t0 = time.monotonic()
-            agent.p.send_signal(signal.SIGINT)
-            assert agent.wait(5.0) == 0
-            ev = watcher.get(timeout=5.0)
-            assert ev is not None and (ev.event, ev.agent_id) == ("leave", "ugv1")
-            assert time.monotonic() - t0 < 5.0
-        agent.expect(r"agent ugv1 stopped at t=")
-    finally:
-        agent.kill()
+    agent = spawn([*AGENTS, "agent", "ugv", "--id", "ugv1", "--scenario", "paper_circle",
+                   "--listen", ep, "--epoch", f"{time.time():.3f}"])
+    agent.expect(AGENT_START_RE.pattern)
+    with RelnavBus.open(zenoh_config("peer", connect=[ep])) as bus:
+        watcher = bus.watch_alive()
+        ev = watcher.get(timeout=10.0)
+        assert ev is not None and (ev.event, ev.role, ev.agent_id) == ("join", "ugv", "ugv1")
+        t0 = time.monotonic()
+        assert agent.stop(signal.SIGINT, timeout_s=5.0) == 0
+        ev = watcher.get(timeout=5.0)
+        assert ev is not None and (ev.event, ev.agent_id) == ("leave", "ugv1")
+        assert time.monotonic() - t0 < 5.0
+    agent.expect(r"agent ugv1 stopped at t=")
 
 
 @pytest.mark.processes
 @pytest.mark.slow
-def test_uav_agent_sends_heartbeat_and_odometry_over_mavlink(tmp_path):
+def test_uav_agent_sends_heartbeat_and_odometry_over_mavlink(spawn):
     """Given a UAV agent with --mavlink udpout to a test socket, sitting on the ground
     (paper_circle, t < 10 s, real time), then the socket receives HEARTBEAT from component 197
     and ODOMETRY at about 30 Hz with the UAV's position, unaided quality and no reset."""
@@ -227,11 +157,11 @@ def test_uav_agent_sends_heartbeat_and_odometry_over_mavlink(tmp_path):
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", udp))
     sock.settimeout(0.2)
-    agent = Proc("agent", "uav", "--id", "uav1", "--scenario", "paper_circle", "--listen",
-                 f"tcp/127.0.0.1:{free_tcp_port()}", "--epoch", f"{time.time():.3f}",
-                 "--mavlink", f"udpout:127.0.0.1:{udp}")
+    agent = spawn([*AGENTS, "agent", "uav", "--id", "uav1", "--scenario", "paper_circle",
+                   "--listen", f"tcp/127.0.0.1:{free_tcp_port()}", "--epoch",
+                   f"{time.time():.3f}", "--mavlink", f"udpout:127.0.0.1:{udp}"])
     try:
-        agent.expect(START_RE.pattern)
+        agent.expect(AGENT_START_RE.pattern)
         parser = mavlink2.MAVLink(None)
         got: dict[str, list] = {"HEARTBEAT": [], "ODOMETRY": []}
         t_first = None
@@ -246,10 +176,8 @@ def test_uav_agent_sends_heartbeat_and_odometry_over_mavlink(tmp_path):
                     got[m.get_type()].append(m)
                     if m.get_type() == "ODOMETRY" and t_first is None:
                         t_first = time.monotonic()
-        agent.p.send_signal(signal.SIGINT)
-        assert agent.wait(5.0) == 0
+        assert agent.stop(signal.SIGINT, timeout_s=5.0) == 0
     finally:
-        agent.kill()
         sock.close()
     hb, odo = got["HEARTBEAT"], got["ODOMETRY"]
     assert len(hb) >= 2
@@ -302,9 +230,7 @@ def test_agents_starting_together_agree_on_the_earlier_offer(two_sessions):
     th = threading.Thread(target=lambda: result.append(agree_epoch(
         sa, "t2", "a", wait_s=0.2, start_in_s=5.0, settle_s=0.6)))
     th.start()
-    deadline = time.monotonic() + 2.0
-    while not query_epochs(sb, "t2", timeout_s=0.2) and time.monotonic() < deadline:
-        time.sleep(0.02)
+    wait_until(lambda: query_epochs(sb, "t2", timeout_s=0.2), 2.0, "agent a's offer on t2")
     offer_b = time.time() + 1.0
     svc_b = EpochService(sb, "t2", "b", offer_b)
     th.join()

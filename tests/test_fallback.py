@@ -1,7 +1,6 @@
-"""Radio primary, laser fallback, any other kind last: issue 6's scenario and plug-in tests."""
+"""Radio primary, laser fallback, any other kind last: the fallback scenario and a plug-in."""
 
 import json
-import time
 
 import msgpack
 import numpy as np
@@ -12,9 +11,9 @@ from agents.runner import SwarmRunner
 from agents.scenario import load_scenario
 from agents.uav import UavAgent
 from agents.world import World
-from swarm_relnav.bus import RelnavBus, zenoh_config
+from swarm_relnav.bus import RelnavBus, fix_key, zenoh_config
 from swarm_relnav.sim.trace import read_trace
-from tests.conftest import free_tcp_port
+from tests.conftest import free_tcp_port, wait_matched, wait_until
 
 
 def _after(trace, uav, t0, t1=np.inf):
@@ -51,8 +50,8 @@ def test_radio_failure_switches_to_laser_and_back_and_laser_is_what_saves_it(tmp
     assert t_laser - 30.0 <= 1.0
     assert 90.0 <= t_back <= 92.5
     assert rms_fail <= 1.0
-    # Issue 6 expected "past 20 m"; with 30 s of radio-calibrated biases the ADIS16488 model
-    # drifts 8 m in the 60 s (seed 1): still more than 20x the error with the fallback.
+    # With 30 s of radio-calibrated biases the ADIS16488 model drifts metres in the 60 s
+    # without the laser (README: radio-only drift): over 20x the error with the fallback.
     assert drift > 5.0 and drift > 20.0 * rms_fail
     assert doc["uavs"]["uav2"]["fixes_fused"]["radio"] > 0
 
@@ -92,7 +91,12 @@ def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(
     cam = zenoh.open(conf)
     try:
         uav = UavAgent(sc.uavs[0], sc, world, bus, 1)
-        time.sleep(1.0)
+        fixes = cam.declare_publisher("relnav/default/fix/camera/cam1/uav1",
+                                      encoding=zenoh.Encoding("application/msgpack"))
+        wait_matched(fixes)   # the UAV's fix subscription, through the camera's session
+        # A probe beside the UAV's subscription on its session: Zenoh hands each sample
+        # to both on the same receiving thread, one after the other.
+        probe = bus.subscribe(fix_key("camera", "cam1", "uav1"))
         traj = world.uav_traj["uav1"]
         rng = np.random.default_rng(0)
         seq = 0
@@ -105,12 +109,16 @@ def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(
                        "cov_n": [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01],
                        "rel_g": p, "obs_p_n": [0.0, 0.0, 0.0], "n_rays": 0, "n_scans": 1,
                        "quality": 0.9}
-                cam.put("relnav/default/fix/camera/cam1/uav1", msgpack.packb(fix),
-                        encoding=zenoh.Encoding("application/msgpack"))
+                fixes.put(msgpack.packb(fix))
                 seq += 1
-                time.sleep(0.01)
+                # The step fuses what has arrived: this fix, as a live camera's would be.
+                wait_until(lambda n=seq: probe.delivered >= n, 5.0,
+                           f"camera fix {seq - 1} at the UAV's session")
             uav.step(t)
-        assert uav.aiding.fused["camera"] > 50
+        assert probe.delivered == seq and probe.decode_errors == 0
+        # Every fix is in before its step and passes the 5-sigma gate (0.1 m noise, a false
+        # rejection ~1e-6); the first, on standby, selects the camera and the rest are fused.
+        assert uav.aiding.fused["camera"] >= seq - 1
         assert uav.aiding.mode == "camera"
         assert np.linalg.norm(uav.ekf.p_n - traj.p_n(uav.ekf.t)) < 0.5
     finally:

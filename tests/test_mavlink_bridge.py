@@ -9,16 +9,11 @@ with raw sockets.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import socket
-import subprocess
-import sys
 import threading
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,24 +25,18 @@ from swarm_relnav.mavlink import BridgeConfig, MavlinkBridge, NavEstimate
 from swarm_relnav.mavlink.signing import apply_signing
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.rotation import euler_to_quat, quat_to_euler
-from tests.conftest import free_udp_port
+from tests.conftest import free_udp_port, mavlink_peer, peer_report, spd_matrix, wait_until
 
 pytestmark = pytest.mark.processes
 
-PEERS = Path(__file__).parent / "mavlink_peers"
-REPO = Path(__file__).parent.parent
 ORIGIN = (52.2, 10.5, 80.0)
 KEY = bytes(range(100, 132))
 
 
 # -- the estimate the bridge is fed: a smooth function of time -----------------------------
 
-def spd(seed: int, scale: float) -> np.ndarray:
-    a = np.random.default_rng(seed).normal(size=(3, 3))
-    return scale * (a @ a.T + 0.5 * np.eye(3))
-
-
-P_POS, P_VEL, P_ATT, P_W = spd(1, 0.3), spd(2, 0.02), spd(3, 2e-4), spd(4, 1e-6)
+P_POS, P_VEL, P_ATT, P_W = (spd_matrix(1, 0.3), spd_matrix(2, 0.02), spd_matrix(3, 2e-4),
+                            spd_matrix(4, 1e-6))
 
 
 def euler_at(t: float) -> tuple[float, float, float]:
@@ -60,32 +49,6 @@ def est_at(t: float) -> NavEstimate:
         q_nb=euler_to_quat(*euler_at(t)), w_ib_b=[0.01, -0.02, 0.2], P_pos_n=P_POS,
         P_vel_n=P_VEL, P_att_n=P_ATT, P_w_b=P_W, reset_counter=300 + int(t), aiding="laser",
         since_fix_s=0.5)
-
-
-@contextmanager
-def peer(script: str, *args: str, timeout_s: float = 20.0):
-    """Start a peer script, wait for its ready line, yield it; always stop it."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])])}
-    proc = subprocess.Popen([sys.executable, str(PEERS / script), *args], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert json.loads(line) == {"ready": True}, proc.stderr.read()
-        yield proc
-    finally:
-        if proc.poll() is None:
-            try:
-                proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-
-
-def result(proc: subprocess.Popen) -> dict:
-    out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
-    return json.loads(out.strip().splitlines()[-1])
 
 
 @contextmanager
@@ -114,10 +77,10 @@ def record(config_kwargs: dict, duration_s: float, *receiver_args: str) -> tuple
     port = free_udp_port()
     epoch = time.time() - 100.0
     cfg = BridgeConfig(url=f"udpout:127.0.0.1:{port}", epoch_unix_s=epoch, **config_kwargs)
-    with peer("receiver.py", "--url", f"udpin:127.0.0.1:{port}", "--duration",
+    with mavlink_peer("receiver.py", "--url", f"udpin:127.0.0.1:{port}", "--duration",
               str(duration_s), *receiver_args) as proc:
         with bridge_feeding(cfg, epoch) as bridge:
-            res = result(proc)
+            res = peer_report(proc)
             stats = bridge.stats()
     return res, stats
 
@@ -159,7 +122,8 @@ def close32(a, b, scale: float = 1.0):
 
 
 def check_heartbeats(hbs: list[dict], duration_s: float, sysid: int) -> None:
-    assert duration_s - 1.5 <= len(hbs) <= duration_s + 1.5
+    # 1 Hz ticks from the bridge's start, which is less than 1 s into the recording.
+    assert math.floor(duration_s - 1.0) + 1 <= len(hbs) <= math.floor(duration_s) + 1, len(hbs)
     for hb in hbs:
         assert (hb["type"], hb["autopilot"], hb["base_mode"], hb["custom_mode"]) == (18, 8, 0, 0)
         assert hb["system_status"] in (3, 4) and hb["mavlink_version"] == 3
@@ -187,11 +151,17 @@ def test_odometry_fields_frames_covariance_and_rate():
     check_heartbeats(msgs["HEARTBEAT"], duration, 42)
     odo = msgs["ODOMETRY"]
     assert abs(median_rate_hz(odo) - 30.0) <= 3.0, median_rate_hz(odo)
-    # every tick the scheduler did not report as missed reached the receiver
+    # An estimate tick sends, finds no newer estimate (stale: the 200 Hz feeder starved) or
+    # is missed (the sender thread woke past the next deadline). Those two stay below a
+    # tenth of the run's 30 Hz ticks, and every tick that sent reached the receiver
+    # (loopback UDP drops nothing at 30 Hz): the span between the first and the last
+    # arrival holds floor(30 span) ticks at least (less one for the arrival jitter at
+    # either end), of which only the not-sent ones may be absent.
+    not_sent = stats["estimate_missed_ticks"] + stats.get("tx_estimate_stale", 0)
+    assert not_sent <= 0.1 * 30.0 * duration, stats
     span_s = odo[-1]["_rx_s"] - odo[0]["_rx_s"]
-    assert len(odo) >= 0.9 * (30.0 * span_s - stats["estimate_missed_ticks"])
-    if stats["estimate_missed_ticks"] == 0:
-        assert abs(rate_hz(odo) - 30.0) <= 3.0, rate_hz(odo)
+    assert len(odo) >= math.floor(30.0 * span_s) - not_sent, (len(odo), span_s, stats)
+    assert rate_hz(odo) <= 33.0, rate_hz(odo)  # never faster than the schedule
     stamps = np.diff([m["time_usec"] for m in odo]) * 1e-6
     assert abs(np.median(stamps) - 1 / 30) < 0.1 / 30
     for m in odo:
@@ -228,7 +198,10 @@ def test_send_now_does_not_wait_for_the_tick():
     cfg = BridgeConfig(url=f"udpout:127.0.0.1:{sink.getsockname()[1]}", rate_hz=0.2)
     latencies = []
     with MavlinkBridge(cfg) as bridge:
-        time.sleep(0.1)  # past the first tick; the next estimate tick is 5 s away
+        # The first estimate tick (at start, with no estimate yet) has passed; the next is
+        # 5 s away, so every ODOMETRY below is one sent at once.
+        wait_until(lambda: bridge.stats().get("tx_estimate_stale", 0) >= 1, 5.0,
+                   "the bridge's first estimate tick")
         for k in range(20):
             t0 = time.perf_counter()
             bridge.submit(est_at(10.0 + k), send_now=True)
@@ -297,12 +270,19 @@ def run_autopilot(scenario: str, duration_s: float, offset_s: float, *extra: str
     epoch = time.time() - 50.0
     cfg = BridgeConfig(url=f"udpin:127.0.0.1:{port}", epoch_unix_s=epoch, **cfg_kw)
     with MavlinkBridge(cfg) as bridge:
-        with peer("fake_autopilot.py", "--url", f"udpout:127.0.0.1:{port}", "--scenario",
+        with mavlink_peer("fake_autopilot.py", "--url", f"udpout:127.0.0.1:{port}", "--scenario",
                   scenario, "--duration", str(duration_s), "--epoch", repr(epoch),
                   "--clock-offset-s", repr(offset_s), *extra) as proc:
-            sent = result(proc)
-        time.sleep(0.1)
-        samples = bridge.drain_imu()
+            sent = peer_report(proc)
+        samples = []
+        t_last_sent = sent["sent"][-1][0]
+
+        def last_sample_in() -> bool:
+            samples.extend(bridge.drain_imu())
+            return bool(samples) and abs(samples[-1].t + offset_s - t_last_sent) < 1e-3
+
+        # The autopilot's last message is its last IMU sample: with it, everything is in.
+        wait_until(last_sample_in, 5.0, "the autopilot's last IMU sample at the bridge")
         stats = bridge.stats()
         att = bridge.latest_attitude
         poses = bridge.drain_poses()
@@ -326,7 +306,13 @@ def test_stationary_imu_stream_is_si_on_swarm_clock(offset_s):
     assert stats["timesync_synced"]
     assert stats["timesync_offset_s"] == pytest.approx(offset_s, abs=1e-3)
     table = match_samples(sent, samples, offset_s)
-    assert len(samples) >= 0.6 * len(table)
+    # Samples are dropped only until TIMESYNC has synced: from the first one delivered on,
+    # every sample sent arrives, once and in order.
+    k = [int(np.argmin(np.abs(table[:, 0] - (s.t + offset_s)))) for s in samples]
+    assert k == list(range(k[0], len(table)))
+    # Sync takes 5 exchanges at the bridge's 10 Hz TIMESYNC rate from the autopilot's first
+    # datagram (0.5 s, plus up to one 0.1 s tick of phase and 0.2 s of round trips kept).
+    assert table[k[0], 0] - table[0, 0] <= 0.8, table[k[0], 0] - table[0, 0]
     assert stats["rx_imu"] == len(samples)
     f = np.array([s.f_b for s in samples])
     np.testing.assert_allclose(f.mean(axis=0), [0, 0, -9.80665], atol=1e-6)

@@ -31,20 +31,16 @@ from swarm_relnav.mavlink.signing import SigningError, load_key
 from swarm_relnav.mavlink.timesync import TimeSync
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.rotation import euler_to_quat, quat_to_dcm
+from tests.conftest import spd_matrix
 
 G = 9.80665
-
-
-def spd(seed: int, scale: float) -> np.ndarray:
-    a = np.random.default_rng(seed).normal(size=(3, 3))
-    return scale * (a @ a.T + 0.5 * np.eye(3))
 
 
 def make_est(t_s=12.5, euler=(0.1, -0.2, 0.3), aiding="laser", since_fix_s=0.5, reset=3):
     return NavEstimate(
         t_s=t_s, p_n=[1.0, 2.0, -3.0], v_n=[1.0, 0.5, -0.2], q_nb=euler_to_quat(*euler),
-        w_ib_b=[0.01, 0.02, 0.03], P_pos_n=spd(1, 0.5), P_vel_n=spd(2, 0.01),
-        P_att_n=spd(3, 1e-4), P_w_b=spd(4, 1e-6), reset_counter=reset, aiding=aiding,
+        w_ib_b=[0.01, 0.02, 0.03], P_pos_n=spd_matrix(1, 0.5), P_vel_n=spd_matrix(2, 0.01),
+        P_att_n=spd_matrix(3, 1e-4), P_w_b=spd_matrix(4, 1e-6), reset_counter=reset, aiding=aiding,
         since_fix_s=since_fix_s)
 
 
@@ -83,7 +79,7 @@ def test_euler_jacobian_matches_finite_differences_of_rotation_in_n(euler):
 
 def test_euler_covariance_matches_monte_carlo():
     q = euler_to_quat(0.3, -0.4, 1.0)
-    P = spd(7, 1e-5)
+    P = spd_matrix(7, 1e-5)
     n = 40000
     d = np.random.default_rng(0).multivariate_normal(np.zeros(3), P, size=n)
     R0 = Rotation.from_quat(np.roll(q, -1))
@@ -217,9 +213,9 @@ finite = st.floats(-1e3, 1e3, allow_nan=False)
        t=st.floats(0.0, 1e6), reset=st.integers(0, 10_000), since=st.floats(0.0, 100.0),
        scale=st.floats(1e-6, 1e3))
 def test_encoders_always_pack_and_round_trip(p, v, e, t, reset, since, scale):
-    est = NavEstimate(t, p, v, euler_to_quat(*e), [0.1, 0.2, 0.3], scale * spd(1, 1.0),
-                      scale * spd(2, 1.0), 1e-4 * spd(3, 1.0), 1e-6 * spd(4, 1.0), reset,
-                      "laser", since)
+    est = NavEstimate(t, p, v, euler_to_quat(*e), [0.1, 0.2, 0.3], scale * spd_matrix(1, 1.0),
+                      scale * spd_matrix(2, 1.0), 1e-4 * spd_matrix(3, 1.0),
+                      1e-6 * spd_matrix(4, 1.0), reset, "laser", since)
     mav = mavlink2.MAVLink(None, 1, 197)
     parser = mavlink2.MAVLink(None)
     origin = Origin(52.0, 10.0, 100.0)

@@ -1,4 +1,4 @@
-"""Garbage everywhere (issue 9, item 5): scenario TOML, Zenoh config files, SCIP bytes.
+"""Garbage everywhere: scenario TOML, Zenoh config files, SCIP bytes.
 
 Already fuzzed elsewhere: wire messages (tests/test_wire_fuzz.py: random bytes, bit
 flips, truncation, mutated fields and arrays, arbitrary msgpack structures); MAVLink
@@ -14,8 +14,8 @@ naming the file (and the key).
 import copy
 import json
 import re
-import tempfile
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -34,13 +34,20 @@ TABLES = {name: tomllib.loads(text) for name, text in TEXTS.items()}
 #: Tables load_scenario hands on unread to other components (see the strict xfail below).
 PASS_THROUGH = {"aiding", "beam", "detector", "crossing", "ranging", "schedule", "multilat",
                 "faults"}
-_DIR = Path(tempfile.mkdtemp(prefix="relnav-garbage-"))
 
 
-def _write(name: str, data: bytes | str) -> Path:
-    path = _DIR / name
-    path.write_bytes(data if isinstance(data, bytes) else data.encode("utf-8", "surrogatepass"))
-    return path
+@pytest.fixture(scope="module")
+def write(tmp_path_factory) -> Callable[[str, bytes | str], Path]:
+    """``write(name, data)``: a file in this module's pytest temporary directory."""
+    directory = tmp_path_factory.mktemp("garbage")
+
+    def write_file(name: str, data: bytes | str) -> Path:
+        path = directory / name
+        path.write_bytes(data if isinstance(data, bytes)
+                         else data.encode("utf-8", "surrogatepass"))
+        return path
+
+    return write_file
 
 
 # ------------------------------------------------------------------ a small TOML writer
@@ -115,17 +122,17 @@ def _wrong(v):
     return 3
 
 
-def test_the_writer_round_trips_every_builtin_scenario():
+def test_the_writer_round_trips_every_builtin_scenario(write):
     for name, table in TABLES.items():
         assert tomllib.loads(_dump(table)) == table
-        load_scenario(str(_write(f"{name}_rt.toml", _dump(table))))
+        load_scenario(str(write(f"{name}_rt.toml", _dump(table))))
 
 
 # ------------------------------------------------------------------ scenario TOML
 @settings(max_examples=300, deadline=None)
 @given(st.one_of(st.text(max_size=400), st.binary(max_size=400).map(bytes)))
-def test_random_scenario_text_raises_only_a_config_error_naming_the_file(data):
-    path = _write("fuzz_random.toml", data)
+def test_random_scenario_text_raises_only_a_config_error_naming_the_file(data, write):
+    path = write("fuzz_random.toml", data)
     with pytest.raises(ConfigError, match="fuzz_random.toml"):
         load_scenario(str(path))
 
@@ -153,8 +160,8 @@ def _mutated_text(draw):
 
 @settings(max_examples=300, deadline=None)
 @given(_mutated_text())
-def test_mutated_scenario_text_loads_or_raises_a_config_error_naming_the_file(text):
-    path = _write("fuzz_mutated.toml", text)
+def test_mutated_scenario_text_loads_or_raises_a_config_error_naming_the_file(text, write):
+    path = write("fuzz_mutated.toml", text)
     try:
         load_scenario(str(path))
     except ConfigError as exc:
@@ -165,13 +172,13 @@ _KEYS = [(name, path) for name, table in TABLES.items() for path, _ in _walk(tab
 
 
 @pytest.mark.parametrize("name, path", _KEYS, ids=[f"{n}:{_dotted(p)}" for n, p in _KEYS])
-def test_a_wrong_type_at_any_key_names_file_and_key(name, path):
+def test_a_wrong_type_at_any_key_names_file_and_key(name, path, write):
     v = TABLES[name]
     for p in path:
         v = v[p]
     file = f"{name}_wrong.toml"
     with pytest.raises(ConfigError) as info:
-        load_scenario(str(_write(file, _dump(_set(TABLES[name], path, _wrong(v))))))
+        load_scenario(str(write(file, _dump(_set(TABLES[name], path, _wrong(v))))))
     msg = str(info.value)
     assert msg.startswith(file + ": ") and _dotted(path) in msg, msg
 
@@ -181,27 +188,27 @@ _TABLE_PATHS = [(name, path) for name, table in TABLES.items() for path, _ in _t
 
 @pytest.mark.parametrize("name, path", _TABLE_PATHS,
                          ids=[f"{n}:{_dotted(p) or 'top'}" for n, p in _TABLE_PATHS])
-def test_an_unknown_key_in_any_table_names_file_and_key(name, path):
+def test_an_unknown_key_in_any_table_names_file_and_key(name, path, write):
     file = f"{name}_unknown.toml"
     data = _set(TABLES[name], path + ("bogus_key_m",), 1.0)
     with pytest.raises(ConfigError, match=re.escape(
             f"{file}: {_dotted(path + ('bogus_key_m',))}: unknown key")):
-        load_scenario(str(_write(file, _dump(data))))
+        load_scenario(str(write(file, _dump(data))))
 
 
 @pytest.mark.parametrize("key", ["duration_s", "step_s"])
 @pytest.mark.parametrize("value", [-1.0, 0.0])
-def test_non_positive_times_name_the_key(key, value):
+def test_non_positive_times_name_the_key(key, value, write):
     data = _set(TABLES["paper_circle"], (key,), value)
     with pytest.raises(ConfigError, match=f"neg.toml: {key}: expected a number > 0"):
-        load_scenario(str(_write("neg.toml", _dump(data))))
+        load_scenario(str(write("neg.toml", _dump(data))))
 
 
 @pytest.mark.parametrize("table, key", [("radio", "ranging"), ("radio", "faults")])
-def test_a_wrong_type_in_a_pass_through_table_names_file_and_key(table, key):
+def test_a_wrong_type_in_a_pass_through_table_names_file_and_key(table, key, write):
     data = _set(TABLES["paper_circle"], (table,), {key: 5})
     with pytest.raises(ConfigError, match=f"pass.toml: {table}.{key}"):
-        load_scenario(str(_write("pass.toml", _dump(data))))
+        load_scenario(str(write("pass.toml", _dump(data))))
 
 
 # ------------------------------------------------------------------ Zenoh config files
@@ -215,8 +222,8 @@ _JSON5 = st.recursive(
 
 @settings(max_examples=150, deadline=None)
 @given(st.one_of(st.binary(max_size=200).map(bytes), st.text(max_size=200), _JSON5))
-def test_garbage_zenoh_config_files_raise_a_config_error_naming_the_file(data):
-    path = _write("fuzz_zenoh.json5", data)
+def test_garbage_zenoh_config_files_raise_a_config_error_naming_the_file(data, write):
+    path = write("fuzz_zenoh.json5", data)
     try:
         zenoh_config(config_file=path)
     except ConfigError as exc:

@@ -1,4 +1,4 @@
-"""Lossy, delayed, duplicated and reordered fix links (issue 9, item 3).
+"""Lossy, delayed, duplicated and reordered fix links.
 
 A UAV circles (8 m radius, 5 m/s, climbing) with the ADIS16488 at 100 Hz; a radio
 source makes a fix of the true position plus 0.1 m noise every 0.2 s (5 Hz). The

@@ -1,4 +1,4 @@
-"""Rogue traffic in-process (issue 9, item 4): what must never reset the filter, and memory.
+"""Rogue traffic in-process: what must never reset the filter, and memory.
 
 tests/test_aiding_manager.py already covers a 10,000 fixes/s flood on a spoofed
 alive laser id, a forward sequence jump, an unannounced radio sender, and rotating

@@ -20,8 +20,8 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from swarm_relnav.bus import BusError, RelnavBus, state_key, zenoh_config
+from tests.conftest import ChildProcess as Proc
 from tests.conftest import free_tcp_port
-from tests.test_bus_processes import Proc
 from tests.test_wire import make_fix, make_state
 
 pytestmark = pytest.mark.processes

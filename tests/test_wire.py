@@ -18,12 +18,10 @@ from swarm_relnav.wire import (
     DecodeError,
     FieldTypeError,
     FieldValueError,
-    Health,
     IdError,
     MalformedError,
     MessageTypeError,
     MissingFieldError,
-    NavState,
     NonFiniteError,
     OversizeError,
     RelativeFix,
@@ -34,37 +32,7 @@ from swarm_relnav.wire import (
     from_dict,
     to_dict,
 )
-
-
-def make_fix(**kw) -> RelativeFix:
-    args = dict(src="ugv1", seq=7, t=12.345678901234567, kind="laser", target="uav1",
-                p_n=np.array([8.0, 0.1, -5.0]), cov_n=np.diag([0.01, 0.02, 0.03]),
-                rel_g=np.array([8.0, 0.1, -4.5]), obs_p_n=np.array([0.0, 0.0, -0.5]),
-                n_rays=14, n_scans=3, quality=0.8, method="centroid")
-    args.update(kw)
-    return RelativeFix(**args)
-
-
-def make_state(**kw) -> NavState:
-    q = np.array([0.9, 0.1, -0.2, 0.3])
-    args = dict(src="uav1", seq=0, t=1.0, role="uav", p_n=[1.0, 2.0, -3.0], v_n=[5.0, 0.0, 0.1],
-                q_nb=q / np.linalg.norm(q), pos_std_m=[0.2, 0.2, 0.4], aiding="radio")
-    args.update(kw)
-    return NavState(**args)
-
-
-def make_scan(**kw) -> Scan:
-    args = dict(src="ugv1", seq=2**64 - 1, t=3.0, ranges_mm=np.arange(1080, dtype="<u2").tobytes(),
-                theta1_rad=-math.pi / 4, dtheta_rad=math.radians(0.25), phi_s_rad=0.5)
-    args.update(kw)
-    return Scan(**args)
-
-
-def make_health(**kw) -> Health:
-    args = dict(src="beacon1", seq=5, t=4.0, subsystems={"radio": "ok", "imu": "degraded"})
-    args.update(kw)
-    return Health(**args)
-
+from tests.conftest import make_fix, make_health, make_scan, make_state
 
 MAKERS = [make_fix, make_state, make_scan, make_health]
 

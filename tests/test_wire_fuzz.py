@@ -20,7 +20,7 @@ from swarm_relnav.wire import (
     from_dict,
     to_dict,
 )
-from tests.test_wire import make_fix, make_health, make_scan, make_state
+from tests.conftest import make_fix, make_health, make_scan, make_state
 
 FUZZ = settings(max_examples=300, deadline=200)
 VALID = [make_fix(), make_fix(method=None, target="unknown"), make_state(), make_scan(),

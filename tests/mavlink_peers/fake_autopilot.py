@@ -3,7 +3,8 @@
 Its clock is ``time.time() - epoch + clock_offset_s`` (so the true offset to
 the swarm clock ``time.time() - epoch`` is ``clock_offset_s``). It answers
 TIMESYNC requests with that clock, sends HEARTBEAT at 1 Hz, HIGHRES_IMU at
-``--rate`` Hz and ATTITUDE at ``--attitude-rate`` Hz, for ``--duration`` s.
+``--rate`` Hz and ATTITUDE at ``--attitude-rate`` Hz, for ``--duration`` s
+(``duration x rate`` IMU samples; the last of them is the last message it sends).
 Scenarios (FRD body, NED, no Earth rate):
 
 - stationary: level, at rest: w_ib_b = 0, f_b = [0, 0, -g].
@@ -72,23 +73,15 @@ def main() -> int:
     sent = []
     k_imu = k_att = k_hb = k_pos = 0
     origin = Origin(*args.origin)
-    while True:
+    n_imu = int(round(args.duration * args.rate))
+    while k_imu < n_imu:
         now = time.monotonic() - t0_mono
-        if now >= args.duration:
-            break
         while True:
             m = conn.recv_match(blocking=False)
             if m is None:
                 break
             if m.get_type() == "TIMESYNC" and m.tc1 == 0:
                 mav.timesync_send(int(clock_s() * 1e9), m.ts1)
-        if now >= k_imu / args.rate:
-            t_ap = clock_s()
-            w, f = imu_at(args.scenario)
-            mav.highres_imu_send(int(round(t_ap * 1e6)), f[0], f[1], f[2], w[0], w[1], w[2],
-                                 0.2, 0.0, 0.4, 1013.0, 0.0, 0.0, 25.0, 0x3F | 0x1FC0)
-            sent.append([round(t_ap * 1e6) * 1e-6, *w, *f])
-            k_imu += 1
         if now >= k_att / args.attitude_rate:
             t_ap = clock_s()
             yaw = R_RAD_S * (t_ap - t0_ap) if args.scenario == "turn" else 0.0
@@ -112,6 +105,14 @@ def main() -> int:
         if now >= k_hb:
             mav.heartbeat_send(2, 12, 0, 0, 4)  # MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4
             k_hb += 1
+        # IMU last, and the loop ends on the last one: once it is in, everything is.
+        if now >= k_imu / args.rate:
+            t_ap = clock_s()
+            w, f = imu_at(args.scenario)
+            mav.highres_imu_send(int(round(t_ap * 1e6)), f[0], f[1], f[2], w[0], w[1], w[2],
+                                 0.2, 0.0, 0.4, 1013.0, 0.0, 0.0, 25.0, 0x3F | 0x1FC0)
+            sent.append([round(t_ap * 1e6) * 1e-6, *w, *f])
+            k_imu += 1
         time.sleep(0.0005)
     conn.close()
     print(json.dumps({"scenario": args.scenario, "t0_ap": t0_ap, "v_m_s": V_M_S,
