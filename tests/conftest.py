@@ -7,7 +7,9 @@
   the autouse `no_child_left_running` check fails a test that leaves a child running.
 - `short_paper`: paper_circle with another duration and seed; `spd_matrix`: a seeded
   symmetric positive-definite matrix (covariances fed to encoders); `make_fix`,
-  `make_state`, `make_scan`, `make_health`: valid wire messages.
+  `make_state`, `make_scan`, `make_health`: valid wire messages; `flight_imu` and
+  `ekf_on_truth`: a seeded IMU stream along a trajectory and a filter started on its truth;
+  `euler_jacobian_fd`: Euler angles' Jacobian by finite differences.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from hypothesis import settings
 
 from swarm_relnav.wire import Health, NavState, RelativeFix, Scan
 
@@ -42,6 +45,12 @@ AGENTS = [sys.executable, "-m", "agents"]
 MAVLINK_PEERS = Path(__file__).parent / "mavlink_peers"
 #: The line an agent process prints when it starts: id, role, epoch, its source, speed.
 AGENT_START_RE = re.compile(r"agent (\S+) \((\w+)\) epoch ([0-9.]+) \((.+)\) speed (\S+)")
+
+
+# Hypothesis keeps no example database (a `.hypothesis/` folder in the checkout): a
+# failure prints its falsifying example and the blob to reproduce it.
+settings.register_profile("relnav", database=None)
+settings.load_profile("relnav")
 
 
 def pytest_sessionstart(session) -> None:
@@ -239,6 +248,26 @@ def peer_report(proc: ChildProcess, timeout_s: float = 30.0) -> dict:
     return json.loads(lines[-1])
 
 
+def mavlink_received(sock: socket.socket, parser, window_s: float) -> list[tuple[float, object]]:
+    """(arrival time, message) of every MAVLink message ``parser`` (a pymavlink
+    ``MAVLink``) decodes from datagrams on ``sock`` within ``window_s`` wall s (monotonic)."""
+    out = []
+    timeout_s = sock.gettimeout()
+    sock.settimeout(0.05)
+    t_end = time.monotonic() + window_s
+    try:
+        while time.monotonic() < t_end:
+            try:
+                data = sock.recv(65535)
+            except TimeoutError:
+                continue
+            t_rx = time.monotonic()
+            out += [(t_rx, m) for m in parser.parse_buffer(data) or []]
+    finally:
+        sock.settimeout(timeout_s)
+    return out
+
+
 @pytest.fixture
 def spawn() -> Iterator[Callable[[list[str]], ChildProcess]]:
     """Start `ChildProcess` es; at teardown every one still running is killed by pid."""
@@ -302,6 +331,43 @@ def spd_matrix(seed: int, scale: float) -> np.ndarray:
     """A seeded symmetric positive-definite 3x3 matrix, ``scale (A A^T + 0.5 I)``."""
     a = np.random.default_rng(seed).normal(size=(3, 3))
     return scale * (a @ a.T + 0.5 * np.eye(3))
+
+
+def euler_jacobian_fd(C_nb: np.ndarray, h_rad: float = 1e-6) -> np.ndarray:
+    """d(roll, pitch, yaw) / d(rotation vector in n) at ``C_nb`` (3x3), by central
+    differences of scipy's z-y-x angles (independent of the library's rotation code)."""
+    from scipy.spatial.transform import Rotation
+
+    J = np.empty((3, 3))
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = h_rad
+        plus, minus = (Rotation.from_matrix(Rotation.from_rotvec(s * d).as_matrix() @ C_nb)
+                       .as_euler("ZYX")[::-1] for s in (1.0, -1.0))
+        J[:, k] = (plus - minus) / (2.0 * h_rad)
+    return J
+
+
+def flight_imu(spec, traj, origin, duration_s: float, seed: int) -> tuple[np.ndarray, ...]:
+    """IMU samples of ``traj`` at ``spec.rate_hz`` over (0, ``duration_s``], corrupted
+    by ``spec``'s error model seeded with ``seed``: ``t`` (N,) s, ``w_ib_b``, ``f_b`` (N, 3)."""
+    from swarm_relnav.imu import ImuErrorModel, ideal_imu_batch
+
+    t = np.arange(1, int(round(duration_s * spec.rate_hz)) + 1) / spec.rate_hz
+    w, f = ideal_imu_batch(traj, origin, t)
+    w_ib_b, f_b = ImuErrorModel(spec, np.random.default_rng(seed)).corrupt_batch(t, w, f)
+    return t, w_ib_b, f_b
+
+
+def ekf_on_truth(spec, origin, traj):
+    """An `InsEkf` started at t = 0 on ``traj``'s truth (0.1 m, 0.05 m/s, 0.005 rad std)."""
+    from swarm_relnav.ekf import InsEkf
+    from swarm_relnav.rotation import dcm_to_quat
+
+    ekf = InsEkf(spec, origin)
+    ekf.initialize(0.0, traj.p_n(0.0), traj.v_n(0.0), dcm_to_quat(traj.C_nb(0.0)),
+                   pos_std_m=0.1, vel_std_m_s=0.05, att_std_rad=0.005)
+    return ekf
 
 
 # ---------------------------------------------------------------------- wire messages

@@ -27,6 +27,7 @@ from tests.conftest import (
     AGENTS,
     free_tcp_port,
     free_udp_port,
+    mavlink_received,
     short_paper,
     wait_until,
 )
@@ -162,24 +163,14 @@ def test_uav_agent_sends_heartbeat_and_odometry_over_mavlink(spawn):
                    f"{time.time():.3f}", "--mavlink", f"udpout:127.0.0.1:{udp}"])
     try:
         agent.expect(AGENT_START_RE.pattern)
-        parser = mavlink2.MAVLink(None)
-        got: dict[str, list] = {"HEARTBEAT": [], "ODOMETRY": []}
-        t_first = None
-        end = time.monotonic() + 3.0
-        while time.monotonic() < end:
-            try:
-                data = sock.recv(65535)
-            except TimeoutError:
-                continue
-            for m in parser.parse_buffer(data) or []:
-                if m.get_type() in got:
-                    got[m.get_type()].append(m)
-                    if m.get_type() == "ODOMETRY" and t_first is None:
-                        t_first = time.monotonic()
+        received = mavlink_received(sock, mavlink2.MAVLink(None), 3.0)
+        end = time.monotonic()
         assert agent.stop(signal.SIGINT, timeout_s=5.0) == 0
     finally:
         sock.close()
-    hb, odo = got["HEARTBEAT"], got["ODOMETRY"]
+    hb = [m for _, m in received if m.get_type() == "HEARTBEAT"]
+    odo = [m for _, m in received if m.get_type() == "ODOMETRY"]
+    t_first = next(t for t, m in received if m.get_type() == "ODOMETRY")
     assert len(hb) >= 2
     assert hb[0].get_srcComponent() == mavlink2.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
     assert hb[0].type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER

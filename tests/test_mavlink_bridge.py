@@ -4,7 +4,8 @@ A receiver process (plain pymavlink) records what the bridge sends and every
 field is checked here against the estimate that was submitted; a fake
 autopilot process streams HIGHRES_IMU at 200 Hz and the bridge must deliver
 the samples in SI on the swarm clock; signing and garbage input are checked
-with raw sockets.
+with raw sockets. Tests with a peer process carry the ``processes`` marker; those on
+raw sockets run in the default lane.
 """
 
 from __future__ import annotations
@@ -25,9 +26,15 @@ from swarm_relnav.mavlink import BridgeConfig, MavlinkBridge, NavEstimate
 from swarm_relnav.mavlink.signing import apply_signing
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.rotation import euler_to_quat, quat_to_euler
-from tests.conftest import free_udp_port, mavlink_peer, peer_report, spd_matrix, wait_until
-
-pytestmark = pytest.mark.processes
+from tests.conftest import (
+    euler_jacobian_fd,
+    free_udp_port,
+    mavlink_peer,
+    mavlink_received,
+    peer_report,
+    spd_matrix,
+    wait_until,
+)
 
 ORIGIN = (52.2, 10.5, 80.0)
 KEY = bytes(range(100, 132))
@@ -94,15 +101,7 @@ def C_nb_at(t: float) -> np.ndarray:
 
 def euler_cov_fd(t: float) -> np.ndarray:
     """Euler-angle covariance by finite differences of scipy's z-y-x angles."""
-    C = C_nb_at(t)
-    h = 1e-6
-    J = np.empty((3, 3))
-    for k in range(3):
-        d = np.zeros(3)
-        d[k] = h
-        e = [Rotation.from_matrix(Rotation.from_rotvec(s * d).as_matrix() @ C)
-             .as_euler("ZYX")[::-1] for s in (1, -1)]
-        J[:, k] = (e[0] - e[1]) / (2 * h)
+    J = euler_jacobian_fd(C_nb_at(t))
     return J @ P_ATT @ J.T
 
 
@@ -144,6 +143,7 @@ def median_rate_hz(msgs: list[dict]) -> float:
 
 # -- outgoing ------------------------------------------------------------------------------
 
+@pytest.mark.processes
 def test_odometry_fields_frames_covariance_and_rate():
     duration = 2.5
     res, stats = record({"system_id": 42}, duration)
@@ -217,6 +217,7 @@ def test_send_now_does_not_wait_for_the_tick():
     assert np.median(latencies) < 0.005, latencies
 
 
+@pytest.mark.processes
 def test_vision_position_estimate_fields():
     res, _ = record({"message": "vision_position_estimate"}, 1.5)
     vpe = res["messages"]["VISION_POSITION_ESTIMATE"]
@@ -234,6 +235,7 @@ def test_vision_position_estimate_fields():
         assert m["reset_counter"] == (300 + int(t)) % 256
 
 
+@pytest.mark.processes
 def test_gps_input_fields():
     res, _ = record({"message": "gps_input", "origin_lla": ORIGIN, "geoid_undulation_m": 47.0,
                      "rate_hz": 10.0}, 1.5)
@@ -300,6 +302,7 @@ def match_samples(sent: dict, samples, offset_s: float) -> np.ndarray:
     return table
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("offset_s", [1234.5678])
 def test_stationary_imu_stream_is_si_on_swarm_clock(offset_s):
     sent, samples, stats, att, _ = run_autopilot("stationary", 2.0, offset_s)
@@ -321,6 +324,7 @@ def test_stationary_imu_stream_is_si_on_swarm_clock(offset_s):
     assert np.median(dt) == pytest.approx(1 / 200, rel=0.1)
 
 
+@pytest.mark.processes
 def test_turn_imu_stream_drives_an_ins():
     offset_s = -20.25
     sent, samples, stats, _, _ = run_autopilot("turn", 2.5, offset_s)
@@ -351,6 +355,7 @@ def test_turn_imu_stream_drives_an_ins():
     np.testing.assert_allclose(ekf.p_n, p_true, atol=0.05)
 
 
+@pytest.mark.processes
 def test_rover_pose_from_global_position_int_and_attitude():
     offset_s = 77.0
     sent, _, stats, _, poses = run_autopilot(
@@ -380,17 +385,8 @@ def signed_peer(port: int) -> tuple[socket.socket, mavlink2.MAVLink]:
 
 def replies(sock: socket.socket, parser: mavlink2.MAVLink, wait_s: float, kind: str) -> list:
     """Messages of ``kind`` received within ``wait_s`` (TIMESYNC: responses only)."""
-    out = []
-    t_end = time.monotonic() + wait_s
-    while time.monotonic() < t_end:
-        try:
-            data = sock.recv(65535)
-        except TimeoutError:
-            continue
-        for m in parser.parse_buffer(data) or []:
-            if m.get_type() == kind and not (kind == "TIMESYNC" and m.tc1 == 0):
-                out.append(m)
-    return out
+    return [m for _, m in mavlink_received(sock, parser, wait_s)
+            if m.get_type() == kind and not (kind == "TIMESYNC" and m.tc1 == 0)]
 
 
 def resign_crc(frame: bytearray, crc_extra: int) -> bytearray:
@@ -403,6 +399,7 @@ def resign_crc(frame: bytearray, crc_extra: int) -> bytearray:
     return frame
 
 
+@pytest.mark.processes
 def test_signed_round_trip_with_receiver_process(tmp_path):
     key_file = tmp_path / "key.hex"
     key_file.write_text(KEY.hex() + "\n")

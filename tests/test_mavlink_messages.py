@@ -31,7 +31,7 @@ from swarm_relnav.mavlink.signing import SigningError, load_key
 from swarm_relnav.mavlink.timesync import TimeSync
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.rotation import euler_to_quat, quat_to_dcm
-from tests.conftest import spd_matrix
+from tests.conftest import euler_jacobian_fd, spd_matrix
 
 G = 9.80665
 
@@ -66,15 +66,7 @@ def test_euler_jacobian_matches_finite_differences_of_rotation_in_n(euler):
     q = euler_to_quat(*euler)
     C = Rotation.from_euler("ZYX", euler[::-1]).as_matrix()
     J = euler_jacobian_n(quat_to_dcm(q))
-    h = 1e-6
-    J_fd = np.empty((3, 3))
-    for k in range(3):
-        d = np.zeros(3)
-        d[k] = h
-        plus = euler_of(Rotation.from_rotvec(d).as_matrix() @ C)
-        minus = euler_of(Rotation.from_rotvec(-d).as_matrix() @ C)
-        J_fd[:, k] = (plus - minus) / (2 * h)
-    np.testing.assert_allclose(J, J_fd, atol=1e-6)
+    np.testing.assert_allclose(J, euler_jacobian_fd(C), atol=1e-6)
 
 
 def test_euler_covariance_matches_monte_carlo():

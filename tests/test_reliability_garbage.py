@@ -131,7 +131,7 @@ def test_the_writer_round_trips_every_builtin_scenario(write):
 # ------------------------------------------------------------------ scenario TOML
 @settings(max_examples=300, deadline=None)
 @given(st.one_of(st.text(max_size=400), st.binary(max_size=400).map(bytes)))
-def test_random_scenario_text_raises_only_a_config_error_naming_the_file(data, write):
+def test_random_scenario_text_raises_only_a_config_error_naming_the_file(write, data):
     path = write("fuzz_random.toml", data)
     with pytest.raises(ConfigError, match="fuzz_random.toml"):
         load_scenario(str(path))
@@ -160,7 +160,7 @@ def _mutated_text(draw):
 
 @settings(max_examples=300, deadline=None)
 @given(_mutated_text())
-def test_mutated_scenario_text_loads_or_raises_a_config_error_naming_the_file(text, write):
+def test_mutated_scenario_text_loads_or_raises_a_config_error_naming_the_file(write, text):
     path = write("fuzz_mutated.toml", text)
     try:
         load_scenario(str(path))
@@ -222,7 +222,7 @@ _JSON5 = st.recursive(
 
 @settings(max_examples=150, deadline=None)
 @given(st.one_of(st.binary(max_size=200).map(bytes), st.text(max_size=200), _JSON5))
-def test_garbage_zenoh_config_files_raise_a_config_error_naming_the_file(data, write):
+def test_garbage_zenoh_config_files_raise_a_config_error_naming_the_file(write, data):
     path = write("fuzz_zenoh.json5", data)
     try:
         zenoh_config(config_file=path)

@@ -18,6 +18,7 @@ from scipy.stats import chi2
 
 from swarm_relnav.aiding import AidingConfig, AidingManager
 from swarm_relnav.aiding.config import SourceConfig
+from swarm_relnav.bus import fix_key
 from swarm_relnav.bus.subscription import Received, SeqTracker
 from swarm_relnav.earth import Origin
 from swarm_relnav.ekf import InsEkf
@@ -75,7 +76,7 @@ def _run(seed, t_end_s=30.0):
     ekf.initialize(0.0, p0, v0, q0, pos_std_m=0.1, vel_std_m_s=0.05, att_std_rad=0.005)
     mgr = AidingManager(ekf, CONFIG, own_id=UAV)
     tracker = SeqTracker() if seed % 2 == 0 else None
-    key = f"relnav/default/fix/radio/{SRC}/{UAV}"
+    key = fix_key("radio", SRC, UAV)
     heap = _deliveries(rng, t_end_s)
     seen: set[int] = set()
     log = []  # (seq, age_s, delivered after a higher seq, copy of one delivered, outcome)
@@ -149,7 +150,7 @@ def test_a_late_copy_after_newer_fixes_is_a_duplicate(bus):
     # all sent at one instant: a burst large enough that the rate limit stays out of it
     config = AidingConfig(kinds=("radio",), sources={"radio": SourceConfig(rate_burst=16)})
     mgr = AidingManager(ekf, config, own_id=UAV)
-    tracker, key = SeqTracker(), f"relnav/default/fix/radio/{SRC}/{UAV}"
+    tracker, key = SeqTracker(), fix_key("radio", SRC, UAV)
 
     def fix(seq, t):
         p = TRAJ.p_n(t)

@@ -22,14 +22,14 @@ import numpy as np
 import pytest
 
 from swarm_relnav.aiding import AidingConfig, AidingManager
+from swarm_relnav.bus import alive_key, fix_key
 from swarm_relnav.bus.liveliness import AliveEvent
 from swarm_relnav.bus.subscription import Received, SeqTracker
 from swarm_relnav.earth import Origin
-from swarm_relnav.ekf import InsEkf
-from swarm_relnav.imu import ImuErrorModel, ImuSpec, ideal_imu_batch
-from swarm_relnav.rotation import dcm_to_quat
+from swarm_relnav.imu import ImuSpec
 from swarm_relnav.sim.trajectory import CircleClimb
 from swarm_relnav.wire import RelativeFix
+from tests.conftest import ekf_on_truth, flight_imu
 
 ORIGIN = Origin(52.27, 10.53, 80.0)
 SPEC = ImuSpec.adis16488(200.0)
@@ -44,16 +44,11 @@ class Flight:
 
     def __init__(self, duration_s, seed=0, config=None, bus=True):
         self.rng = np.random.default_rng(seed)
-        self.t = np.arange(1, int(round(duration_s * SPEC.rate_hz)) + 1) / SPEC.rate_hz
-        w, f = ideal_imu_batch(TRAJ, ORIGIN, self.t)
-        self.w, self.f = ImuErrorModel(SPEC, np.random.default_rng(seed)).corrupt_batch(
-            self.t, w, f)
-        self.ekf = InsEkf(SPEC, ORIGIN)
-        self.ekf.initialize(0.0, TRAJ.p_n(0.0), TRAJ.v_n(0.0), dcm_to_quat(TRAJ.C_nb(0.0)),
-                            pos_std_m=0.1, vel_std_m_s=0.05, att_std_rad=0.005)
+        self.t, self.w, self.f = flight_imu(SPEC, TRAJ, ORIGIN, duration_s, seed)
+        self.ekf = ekf_on_truth(SPEC, ORIGIN, TRAJ)
         self.mgr = AidingManager(self.ekf, config or AidingConfig(kinds=("laser",)),
                                  own_id=UAV)
-        self.mgr.on_alive(AliveEvent("join", "ugv", UGV, f"relnav/default/alive/ugv/{UGV}", 0.0))
+        self.mgr.on_alive(AliveEvent("join", "ugv", UGV, alive_key("ugv", UGV), 0.0))
         self.tracker = SeqTracker() if bus else None
         self.seq = -1
         self.err = []
@@ -69,7 +64,7 @@ class Flight:
         fix = self.fix(t, seq, src, offset_n)
         if self.tracker is None:
             return self.mgr.on_fix(fix)
-        key = f"relnav/default/fix/laser/{src}/{UAV}"
+        key = fix_key("laser", src, UAV)
         status, lost = self.tracker.update(src, key, seq)
         return self.mgr.on_fix(fix, Received(key, fix, None, t_rx, lost, status))
 
@@ -204,7 +199,7 @@ def test_bus_seq_tracker_memory_is_bounded_under_rotating_sender_ids():
     try:
         mem = {}
         for n in range(40000):
-            tracker.update(f"ugv-{n:08d}", f"relnav/default/fix/laser/ugv-{n:08d}/{UAV}", 0)
+            tracker.update(f"ugv-{n:08d}", fix_key("laser", f"ugv-{n:08d}", UAV), 0)
             if n + 1 in (20000, 40000):
                 gc.collect()
                 mem[n + 1] = tracemalloc.get_traced_memory()[0]
@@ -235,7 +230,7 @@ def _rotating_radio_ids(config, with_rogue=True):
 
     fl = Flight(30.0, config=config, bus=False)
     fl.mgr.on_alive(AliveEvent("join", "radio", GENUINE_RADIO,
-                               f"relnav/default/alive/radio/{GENUINE_RADIO}", 0.0))
+                               alive_key("radio", GENUINE_RADIO), 0.0))
     return fl.run(step), rogue
 
 
