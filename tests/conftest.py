@@ -47,9 +47,8 @@ MAVLINK_PEERS = Path(__file__).parent / "mavlink_peers"
 AGENT_START_RE = re.compile(r"agent (\S+) \((\w+)\) epoch ([0-9.]+) \((.+)\) speed (\S+)")
 
 
-# Hypothesis keeps no example database (a `.hypothesis/` folder in the checkout): a
-# failure prints its falsifying example and the blob to reproduce it.
-settings.register_profile("relnav", database=None)
+# No per-example wall-clock deadline: on a shared two-core machine it measures the load.
+settings.register_profile("relnav", deadline=None)
 settings.load_profile("relnav")
 
 

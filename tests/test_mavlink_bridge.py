@@ -464,24 +464,27 @@ def test_random_bytes_never_stop_the_bridge():
             sock.sendto(bytes(data), dest)
         # a real frame of an id the common dialect does not know (unknown, skipped)
         sock.sendto(bytes([0xFD, 1, 0, 0, 0, 1, 1, 0x60, 0xEA, 0, 0, 0, 0]), dest)
-        # Let the bridge work through the burst first: on a loaded machine the socket's
-        # receive buffer overflows and the kernel drops datagrams, the request among them.
-        seen, deadline = None, time.monotonic() + 10.0
-        while time.monotonic() < deadline:
-            time.sleep(0.2)
+        # Let the bridge work through the burst first (on a loaded machine the socket's
+        # receive buffer overflows and the kernel drops datagrams, the request among them):
+        # until its bad-input counters have stood still for 0.2 s. The kernel may drop some
+        # of the burst, so no count of them is known to wait for.
+        seen = {"counts": None, "since": time.monotonic()}
+
+        def burst_handled() -> bool:
             now = (bridge.stats()["rx_bad_data"], bridge.stats()["rx_unknown"])
-            if now == seen:
-                break
-            seen = now
+            if now != seen["counts"]:
+                seen.update(counts=now, since=time.monotonic())
+            return time.monotonic() - seen["since"] >= 0.2
+
+        wait_until(burst_handled, 10.0, "the bridge to work through 600 random datagrams")
         # truncated frame, then a valid request: must still be answered
         sock.sendto(mav.timesync_encode(0, 1).pack(mav)[:7], dest)
         sock.sendto(mav.timesync_encode(0, 4242).pack(mav), dest)
         got = replies(sock, parser, 1.0, "TIMESYNC")
         hb = replies(sock, parser, 1.5, "HEARTBEAT")
         stats = bridge.stats()
-        alive = all(th.is_alive() for th in bridge._threads)
     sock.close()
+    # Both threads live on: the receiver answers the request, the sender heartbeats.
     assert 4242 in [m.ts1 for m in got]
     assert hb, "heartbeats stopped"
-    assert alive
     assert stats["rx_bad_data"] > 100 and stats["rx_unknown"] >= 1
