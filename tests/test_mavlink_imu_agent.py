@@ -99,16 +99,17 @@ def test_ugv_agent_takes_its_pose_from_its_autopilot():
                           "--scenario", "turn", "--duration", "2.5", "--epoch", repr(epoch),
                           "--clock-offset-s", repr(offset_s), "--position-rate", "10",
                           "--origin", *map(str, sc.origin_lla)) as proc:
-            # 10 Hz GLOBAL_POSITION_INT: 20 poses are 2 s of the turn.
-            wait_until(lambda: bridge.stats().get("rx_pose", 0) >= 20, 10.0,
-                       "20 rover poses from the autopilot")
+            # 10 Hz GLOBAL_POSITION_INT over 2.5 s, the first ~0.5 s before TIMESYNC syncs:
+            # 15 poses are 1.5 s of the turn.
+            wait_until(lambda: bridge.stats().get("rx_pose", 0) >= 15, 10.0,
+                       "15 rover poses from the autopilot")
             believed = ugv._pose(clock(), 0.0)
             s = pose.latest      # the sample the rover believed
             sent = peer_report(proc)
     finally:
         bus.close()
         bridge.stop()
-    assert pose.samples >= 20 and s is not None
+    assert pose.samples >= 15 and s is not None
     r, v = sent["r_rad_s"], sent["v_m_s"]
     psi = r * (s.t + offset_s - sent["t0_ap"])
     p_true = [v / r * math.sin(psi), v / r * (1 - math.cos(psi)), -2.0]
