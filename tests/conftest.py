@@ -1,5 +1,6 @@
 """Shared test helpers: free loopback ports, waits with deadlines, child processes.
 
+- `peer_buses`: two connected peer buses on loopback.
 - `wait_until` polls a predicate until it holds or a deadline passes; `wait_matched`
   waits until a Zenoh publisher on a key has a matching subscriber.
 - `ChildProcess` runs a test peer or ``python -m agents ...`` with its output read by
@@ -87,6 +88,22 @@ def tcp_port() -> int:
 @pytest.fixture
 def udp_port() -> int:
     return free_udp_port()
+
+
+@pytest.fixture
+def peer_buses():
+    """Two peer buses on loopback: a listens on a free port, b connects to it (and listens)."""
+    from swarm_relnav.bus import RelnavBus, zenoh_config
+
+    port = free_tcp_port()
+    a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{port}"]))
+    b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{port}"],
+                                    listen=[f"tcp/127.0.0.1:{free_tcp_port()}"]))
+    try:
+        yield a, b
+    finally:
+        b.close()
+        a.close()
 
 
 # ------------------------------------------------------------------------------ waits

@@ -188,13 +188,8 @@ def test_uav_agent_sends_heartbeat_and_odometry_over_mavlink(spawn):
 
 # ----------------------------------------------------------------- epoch and loop
 @pytest.fixture
-def two_sessions():
-    port = free_tcp_port()
-    a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{port}"]))
-    b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{port}"]))
-    yield a.session, b.session
-    b.close()
-    a.close()
+def two_sessions(peer_buses):
+    return tuple(bus.session for bus in peer_buses)
 
 
 def test_first_agent_opens_the_run_and_the_next_adopts_its_epoch(two_sessions):
