@@ -22,7 +22,7 @@ from swarm_relnav.wire import (
 )
 from tests.conftest import make_fix, make_health, make_scan, make_state
 
-FUZZ = settings(max_examples=300, deadline=200)
+FUZZ = settings(max_examples=300)
 VALID = [make_fix(), make_fix(method=None, target="unknown"), make_state(), make_scan(),
          make_health()]
 TYPES = [None, RelativeFix, NavState, Scan, Health]
@@ -103,7 +103,7 @@ def test_arbitrary_structures(value):
         pass
 
 
-@settings(max_examples=100, deadline=200)
+@settings(max_examples=100)
 @given(st.lists(st.floats(-1e6, 1e6), min_size=9, max_size=9))
 def test_random_covariances_accept_only_psd(values):
     cov = np.array(values).reshape(3, 3)
