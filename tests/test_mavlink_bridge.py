@@ -4,21 +4,17 @@ A receiver process (plain pymavlink) records what the bridge sends and every
 field is checked here against the estimate that was submitted; a fake
 autopilot process streams HIGHRES_IMU at 200 Hz and the bridge must deliver
 the samples in SI on the swarm clock; signing and garbage input are checked
-with raw sockets.
+with raw sockets. Tests with a peer process carry the ``processes`` marker; those on
+raw sockets run in the default lane.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import socket
-import subprocess
-import sys
 import threading
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,24 +26,24 @@ from swarm_relnav.mavlink import BridgeConfig, MavlinkBridge, NavEstimate
 from swarm_relnav.mavlink.signing import apply_signing
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.rotation import euler_to_quat, quat_to_euler
-from tests.conftest import free_udp_port
+from tests.conftest import (
+    euler_jacobian_fd,
+    free_udp_port,
+    mavlink_peer,
+    mavlink_received,
+    peer_report,
+    spd_matrix,
+    wait_until,
+)
 
-pytestmark = pytest.mark.processes
-
-PEERS = Path(__file__).parent / "mavlink_peers"
-REPO = Path(__file__).parent.parent
 ORIGIN = (52.2, 10.5, 80.0)
 KEY = bytes(range(100, 132))
 
 
 # -- the estimate the bridge is fed: a smooth function of time -----------------------------
 
-def spd(seed: int, scale: float) -> np.ndarray:
-    a = np.random.default_rng(seed).normal(size=(3, 3))
-    return scale * (a @ a.T + 0.5 * np.eye(3))
-
-
-P_POS, P_VEL, P_ATT, P_W = spd(1, 0.3), spd(2, 0.02), spd(3, 2e-4), spd(4, 1e-6)
+P_POS, P_VEL, P_ATT, P_W = (spd_matrix(1, 0.3), spd_matrix(2, 0.02), spd_matrix(3, 2e-4),
+                            spd_matrix(4, 1e-6))
 
 
 def euler_at(t: float) -> tuple[float, float, float]:
@@ -60,32 +56,6 @@ def est_at(t: float) -> NavEstimate:
         q_nb=euler_to_quat(*euler_at(t)), w_ib_b=[0.01, -0.02, 0.2], P_pos_n=P_POS,
         P_vel_n=P_VEL, P_att_n=P_ATT, P_w_b=P_W, reset_counter=300 + int(t), aiding="laser",
         since_fix_s=0.5)
-
-
-@contextmanager
-def peer(script: str, *args: str, timeout_s: float = 20.0):
-    """Start a peer script, wait for its ready line, yield it; always stop it."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])])}
-    proc = subprocess.Popen([sys.executable, str(PEERS / script), *args], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert json.loads(line) == {"ready": True}, proc.stderr.read()
-        yield proc
-    finally:
-        if proc.poll() is None:
-            try:
-                proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-
-
-def result(proc: subprocess.Popen) -> dict:
-    out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
-    return json.loads(out.strip().splitlines()[-1])
 
 
 @contextmanager
@@ -114,10 +84,10 @@ def record(config_kwargs: dict, duration_s: float, *receiver_args: str) -> tuple
     port = free_udp_port()
     epoch = time.time() - 100.0
     cfg = BridgeConfig(url=f"udpout:127.0.0.1:{port}", epoch_unix_s=epoch, **config_kwargs)
-    with peer("receiver.py", "--url", f"udpin:127.0.0.1:{port}", "--duration",
+    with mavlink_peer("receiver.py", "--url", f"udpin:127.0.0.1:{port}", "--duration",
               str(duration_s), *receiver_args) as proc:
         with bridge_feeding(cfg, epoch) as bridge:
-            res = result(proc)
+            res = peer_report(proc)
             stats = bridge.stats()
     return res, stats
 
@@ -131,15 +101,7 @@ def C_nb_at(t: float) -> np.ndarray:
 
 def euler_cov_fd(t: float) -> np.ndarray:
     """Euler-angle covariance by finite differences of scipy's z-y-x angles."""
-    C = C_nb_at(t)
-    h = 1e-6
-    J = np.empty((3, 3))
-    for k in range(3):
-        d = np.zeros(3)
-        d[k] = h
-        e = [Rotation.from_matrix(Rotation.from_rotvec(s * d).as_matrix() @ C)
-             .as_euler("ZYX")[::-1] for s in (1, -1)]
-        J[:, k] = (e[0] - e[1]) / (2 * h)
+    J = euler_jacobian_fd(C_nb_at(t))
     return J @ P_ATT @ J.T
 
 
@@ -159,7 +121,8 @@ def close32(a, b, scale: float = 1.0):
 
 
 def check_heartbeats(hbs: list[dict], duration_s: float, sysid: int) -> None:
-    assert duration_s - 1.5 <= len(hbs) <= duration_s + 1.5
+    # 1 Hz ticks from the bridge's start, which is less than 1 s into the recording.
+    assert math.floor(duration_s - 1.0) + 1 <= len(hbs) <= math.floor(duration_s) + 1, len(hbs)
     for hb in hbs:
         assert (hb["type"], hb["autopilot"], hb["base_mode"], hb["custom_mode"]) == (18, 8, 0, 0)
         assert hb["system_status"] in (3, 4) and hb["mavlink_version"] == 3
@@ -180,6 +143,7 @@ def median_rate_hz(msgs: list[dict]) -> float:
 
 # -- outgoing ------------------------------------------------------------------------------
 
+@pytest.mark.processes
 def test_odometry_fields_frames_covariance_and_rate():
     duration = 2.5
     res, stats = record({"system_id": 42}, duration)
@@ -187,11 +151,17 @@ def test_odometry_fields_frames_covariance_and_rate():
     check_heartbeats(msgs["HEARTBEAT"], duration, 42)
     odo = msgs["ODOMETRY"]
     assert abs(median_rate_hz(odo) - 30.0) <= 3.0, median_rate_hz(odo)
-    # every tick the scheduler did not report as missed reached the receiver
+    # An estimate tick sends, finds no newer estimate (stale: the 200 Hz feeder starved) or
+    # is missed (the sender thread woke past the next deadline). Those two stay below a
+    # tenth of the run's 30 Hz ticks, and every tick that sent reached the receiver
+    # (loopback UDP drops nothing at 30 Hz): the span between the first and the last
+    # arrival holds floor(30 span) ticks at least (less one for the arrival jitter at
+    # either end), of which only the not-sent ones may be absent.
+    not_sent = stats["estimate_missed_ticks"] + stats.get("tx_estimate_stale", 0)
+    assert not_sent <= 0.1 * 30.0 * duration, stats
     span_s = odo[-1]["_rx_s"] - odo[0]["_rx_s"]
-    assert len(odo) >= 0.9 * (30.0 * span_s - stats["estimate_missed_ticks"])
-    if stats["estimate_missed_ticks"] == 0:
-        assert abs(rate_hz(odo) - 30.0) <= 3.0, rate_hz(odo)
+    assert len(odo) >= math.floor(30.0 * span_s) - not_sent, (len(odo), span_s, stats)
+    assert rate_hz(odo) <= 33.0, rate_hz(odo)  # never faster than the schedule
     stamps = np.diff([m["time_usec"] for m in odo]) * 1e-6
     assert abs(np.median(stamps) - 1 / 30) < 0.1 / 30
     for m in odo:
@@ -228,7 +198,10 @@ def test_send_now_does_not_wait_for_the_tick():
     cfg = BridgeConfig(url=f"udpout:127.0.0.1:{sink.getsockname()[1]}", rate_hz=0.2)
     latencies = []
     with MavlinkBridge(cfg) as bridge:
-        time.sleep(0.1)  # past the first tick; the next estimate tick is 5 s away
+        # The first estimate tick (at start, with no estimate yet) has passed; the next is
+        # 5 s away, so every ODOMETRY below is one sent at once.
+        wait_until(lambda: bridge.stats().get("tx_estimate_stale", 0) >= 1, 5.0,
+                   "the bridge's first estimate tick")
         for k in range(20):
             t0 = time.perf_counter()
             bridge.submit(est_at(10.0 + k), send_now=True)
@@ -244,6 +217,7 @@ def test_send_now_does_not_wait_for_the_tick():
     assert np.median(latencies) < 0.005, latencies
 
 
+@pytest.mark.processes
 def test_vision_position_estimate_fields():
     res, _ = record({"message": "vision_position_estimate"}, 1.5)
     vpe = res["messages"]["VISION_POSITION_ESTIMATE"]
@@ -261,6 +235,7 @@ def test_vision_position_estimate_fields():
         assert m["reset_counter"] == (300 + int(t)) % 256
 
 
+@pytest.mark.processes
 def test_gps_input_fields():
     res, _ = record({"message": "gps_input", "origin_lla": ORIGIN, "geoid_undulation_m": 47.0,
                      "rate_hz": 10.0}, 1.5)
@@ -297,12 +272,19 @@ def run_autopilot(scenario: str, duration_s: float, offset_s: float, *extra: str
     epoch = time.time() - 50.0
     cfg = BridgeConfig(url=f"udpin:127.0.0.1:{port}", epoch_unix_s=epoch, **cfg_kw)
     with MavlinkBridge(cfg) as bridge:
-        with peer("fake_autopilot.py", "--url", f"udpout:127.0.0.1:{port}", "--scenario",
+        with mavlink_peer("fake_autopilot.py", "--url", f"udpout:127.0.0.1:{port}", "--scenario",
                   scenario, "--duration", str(duration_s), "--epoch", repr(epoch),
                   "--clock-offset-s", repr(offset_s), *extra) as proc:
-            sent = result(proc)
-        time.sleep(0.1)
-        samples = bridge.drain_imu()
+            sent = peer_report(proc)
+        samples = []
+        t_last_sent = sent["sent"][-1][0]
+
+        def last_sample_in() -> bool:
+            samples.extend(bridge.drain_imu())
+            return bool(samples) and abs(samples[-1].t + offset_s - t_last_sent) < 1e-3
+
+        # The autopilot's last message is its last IMU sample: with it, everything is in.
+        wait_until(last_sample_in, 5.0, "the autopilot's last IMU sample at the bridge")
         stats = bridge.stats()
         att = bridge.latest_attitude
         poses = bridge.drain_poses()
@@ -320,13 +302,20 @@ def match_samples(sent: dict, samples, offset_s: float) -> np.ndarray:
     return table
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("offset_s", [1234.5678])
 def test_stationary_imu_stream_is_si_on_swarm_clock(offset_s):
     sent, samples, stats, att, _ = run_autopilot("stationary", 2.0, offset_s)
     assert stats["timesync_synced"]
     assert stats["timesync_offset_s"] == pytest.approx(offset_s, abs=1e-3)
     table = match_samples(sent, samples, offset_s)
-    assert len(samples) >= 0.6 * len(table)
+    # Samples are dropped only until TIMESYNC has synced: from the first one delivered on,
+    # every sample sent arrives, once and in order.
+    k = [int(np.argmin(np.abs(table[:, 0] - (s.t + offset_s)))) for s in samples]
+    assert k == list(range(k[0], len(table)))
+    # Sync takes 5 exchanges at the bridge's 10 Hz TIMESYNC rate from the autopilot's first
+    # datagram (0.5 s, plus up to one 0.1 s tick of phase and 0.2 s of round trips kept).
+    assert table[k[0], 0] - table[0, 0] <= 0.8, table[k[0], 0] - table[0, 0]
     assert stats["rx_imu"] == len(samples)
     f = np.array([s.f_b for s in samples])
     np.testing.assert_allclose(f.mean(axis=0), [0, 0, -9.80665], atol=1e-6)
@@ -335,6 +324,7 @@ def test_stationary_imu_stream_is_si_on_swarm_clock(offset_s):
     assert np.median(dt) == pytest.approx(1 / 200, rel=0.1)
 
 
+@pytest.mark.processes
 def test_turn_imu_stream_drives_an_ins():
     offset_s = -20.25
     sent, samples, stats, _, _ = run_autopilot("turn", 2.5, offset_s)
@@ -365,6 +355,7 @@ def test_turn_imu_stream_drives_an_ins():
     np.testing.assert_allclose(ekf.p_n, p_true, atol=0.05)
 
 
+@pytest.mark.processes
 def test_rover_pose_from_global_position_int_and_attitude():
     offset_s = 77.0
     sent, _, stats, _, poses = run_autopilot(
@@ -394,17 +385,8 @@ def signed_peer(port: int) -> tuple[socket.socket, mavlink2.MAVLink]:
 
 def replies(sock: socket.socket, parser: mavlink2.MAVLink, wait_s: float, kind: str) -> list:
     """Messages of ``kind`` received within ``wait_s`` (TIMESYNC: responses only)."""
-    out = []
-    t_end = time.monotonic() + wait_s
-    while time.monotonic() < t_end:
-        try:
-            data = sock.recv(65535)
-        except TimeoutError:
-            continue
-        for m in parser.parse_buffer(data) or []:
-            if m.get_type() == kind and not (kind == "TIMESYNC" and m.tc1 == 0):
-                out.append(m)
-    return out
+    return [m for _, m in mavlink_received(sock, parser, wait_s)
+            if m.get_type() == kind and not (kind == "TIMESYNC" and m.tc1 == 0)]
 
 
 def resign_crc(frame: bytearray, crc_extra: int) -> bytearray:
@@ -417,6 +399,7 @@ def resign_crc(frame: bytearray, crc_extra: int) -> bytearray:
     return frame
 
 
+@pytest.mark.processes
 def test_signed_round_trip_with_receiver_process(tmp_path):
     key_file = tmp_path / "key.hex"
     key_file.write_text(KEY.hex() + "\n")
@@ -481,24 +464,27 @@ def test_random_bytes_never_stop_the_bridge():
             sock.sendto(bytes(data), dest)
         # a real frame of an id the common dialect does not know (unknown, skipped)
         sock.sendto(bytes([0xFD, 1, 0, 0, 0, 1, 1, 0x60, 0xEA, 0, 0, 0, 0]), dest)
-        # Let the bridge work through the burst first: on a loaded machine the socket's
-        # receive buffer overflows and the kernel drops datagrams, the request among them.
-        seen, deadline = None, time.monotonic() + 10.0
-        while time.monotonic() < deadline:
-            time.sleep(0.2)
+        # Let the bridge work through the burst first (on a loaded machine the socket's
+        # receive buffer overflows and the kernel drops datagrams, the request among them):
+        # until its bad-input counters have stood still for 0.2 s. The kernel may drop some
+        # of the burst, so no count of them is known to wait for.
+        seen = {"counts": None, "since": time.monotonic()}
+
+        def burst_handled() -> bool:
             now = (bridge.stats()["rx_bad_data"], bridge.stats()["rx_unknown"])
-            if now == seen:
-                break
-            seen = now
+            if now != seen["counts"]:
+                seen.update(counts=now, since=time.monotonic())
+            return time.monotonic() - seen["since"] >= 0.2
+
+        wait_until(burst_handled, 10.0, "the bridge to work through 600 random datagrams")
         # truncated frame, then a valid request: must still be answered
         sock.sendto(mav.timesync_encode(0, 1).pack(mav)[:7], dest)
         sock.sendto(mav.timesync_encode(0, 4242).pack(mav), dest)
         got = replies(sock, parser, 1.0, "TIMESYNC")
         hb = replies(sock, parser, 1.5, "HEARTBEAT")
         stats = bridge.stats()
-        alive = all(th.is_alive() for th in bridge._threads)
     sock.close()
+    # Both threads live on: the receiver answers the request, the sender heartbeats.
     assert 4242 in [m.ts1 for m in got]
     assert hb, "heartbeats stopped"
-    assert alive
     assert stats["rx_bad_data"] > 100 and stats["rx_unknown"] >= 1
