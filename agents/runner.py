@@ -81,6 +81,10 @@ class SwarmRunner:
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.world = World(sc, self.seed)
         self.progress = progress
+        # Appended to before run(), e.g. `agents.viz.observer.VizObserver`: told each step's
+        # events, begin_step(t), published(key, msg), scanned(ugv, scan, pose),
+        # uav_sample(uav, t, p_true_n, nees), fusions(uav).
+        self.observers: list = []
         self.buses: list[RelnavBus] = []
         self.phase_a: list[Agent] = []
         self.phase_b: list[UavAgent] = []
@@ -188,6 +192,8 @@ class SwarmRunner:
         self._pub_time[(key, msg.seq)] = time.perf_counter()
         if self.tracer is not None:
             self.tracer.published(msg)
+        for o in self.observers:
+            o.published(key, msg)
 
     def _matches(self, box: Inbox, key: str) -> bool:
         k = (id(box), key)
@@ -232,11 +238,15 @@ class SwarmRunner:
         if self.tracer is not None:
             self.tracer.detections(agent, scan, pose, per_scan)
         score_fixes(self.world, m, fixes)
+        for o in self.observers:
+            o.scanned(agent, scan, pose)
 
     def _on_state(self, agent: UavAgent, t: float) -> None:
         p_true, nees = sample_uav(self.world, self.uav_metrics[agent.id], agent, t)
         if self.tracer is not None:
             self.tracer.uav_sample(agent, t, p_true, nees)
+        for o in self.observers:
+            o.uav_sample(agent, t, p_true, nees)
 
     # ------------------------------------------------------------- run
     def run(self) -> RunResult:
@@ -254,6 +264,8 @@ class SwarmRunner:
             steps = int(round(self.sc.duration_s / self.sc.step_s))
             for k in range(1, steps + 1):
                 t = k * self.sc.step_s
+                for o in self.observers:
+                    o.begin_step(t)
                 for a in self.phase_a:
                     a.step(t)
                 self._barrier()
@@ -261,6 +273,8 @@ class SwarmRunner:
                     u.step(t)
                     if self.tracer is not None:
                         self.tracer.fusions(u)
+                    for o in self.observers:
+                        o.fusions(u)
                 self._barrier()
                 if self.progress is not None:
                     self.progress.update(t)

@@ -47,6 +47,7 @@ from ..scoring import sample_uav, score_fixes
 from ..tracing import AgentTracer
 from ..uav import UavAgent
 from ..ugv import UgvAgent
+from ..viz import outputs as viz
 from ..world import World
 
 NAME = "agent"
@@ -83,6 +84,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "from now, giving the others time to join (default 0)")
     p.add_argument("--out", metavar="DIR", help="write DIR/metrics-ID.json at the end and "
                    "the agent's trace into DIR/trace-ID/")
+    viz.add_arguments(p, live=False)
     add_zenoh_arguments(p)
     g = p.add_argument_group("mavlink (uav only)")
     g.add_argument("--mavlink", metavar="URL",
@@ -119,6 +121,7 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ConfigError(f"--epoch must be a finite UNIX time in s, got {args.epoch}")
     if not (math.isfinite(args.start_in) and args.start_in >= 0):
         raise ConfigError(f"--start-in must be >= 0 s, got {args.start_in}")
+    viz.check_arguments(args, live=False)
     if args.imu == "mavlink" and args.mavlink is None:
         raise ConfigError("--imu mavlink needs --mavlink URL (the autopilot's link)")
     if args.pose != "sim" and (args.role != "ugv" or args.mavlink is None):
@@ -141,6 +144,7 @@ class _Recorder:
         self.tracer = tracer
         self.uavs: dict[str, UavMetrics] = {}
         self.ugvs: dict[str, UgvMetrics] = {}
+        self.observers: list = []     # `agents.runner.SwarmRunner.observers`' hooks
 
     def on_state(self, agent: UavAgent, t: float) -> None:
         m = self.uavs.get(agent.id)
@@ -149,6 +153,8 @@ class _Recorder:
         p_true, nees = sample_uav(self.world, m, agent, t)
         if self.tracer is not None:
             self.tracer.uav_sample(agent, t, p_true, nees)
+        for o in self.observers:
+            o.uav_sample(agent, t, p_true, nees)
 
     def on_scan(self, agent: UgvAgent, scan, pose, fixes, per_scan) -> None:
         """UgvAgent observer: ``fixes`` published after this scan (``per_scan``: its detections)."""
@@ -157,19 +163,27 @@ class _Recorder:
         if self.tracer is not None:
             self.tracer.detections(agent, scan, pose, per_scan)
         score_fixes(self.world, m, fixes)
+        for o in self.observers:
+            o.scanned(agent, scan, pose)
 
     def on_publish(self, key: str, msg) -> None:
         """Agent hook: every message it published (fixes go into the trace)."""
-        self.tracer.published(msg)
+        if self.tracer is not None:
+            self.tracer.published(msg)
+        for o in self.observers:
+            o.published(key, msg)
 
     def stepper(self, agent):
         """``agent.step``, followed for a traced UAV by the rows of the fixes it handled."""
-        if self.tracer is None or not isinstance(agent, UavAgent):
+        if (self.tracer is None and not self.observers) or not isinstance(agent, UavAgent):
             return agent.step
 
         def step(t_end_s: float) -> None:
             agent.step(t_end_s)
-            self.tracer.fusions(agent)
+            if self.tracer is not None:
+                self.tracer.fusions(agent)
+            for o in self.observers:
+                o.fusions(agent)
         return step
 
     def finish(self, agent) -> None:
@@ -244,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
     conf = config_from_args(args)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    bus = service = agent = bridge = trace = None
+    bus = service = agent = bridge = trace = views = None
     try:
         world = World(sc, seed)
         bus = RelnavBus.open(conf, sc.swarm)
@@ -263,8 +277,10 @@ def run(args: argparse.Namespace) -> int:
         if args.out:
             trace = TraceWriter(Path(args.out) / f"trace-{args.id}")
         rec = _Recorder(world, None if trace is None else AgentTracer(world, trace))
+        views = viz.open_outputs(args, sc, clock=clock.now)
+        rec.observers += views.observers(world)
         agent, bridge = _make_agent(args, spec, sc, world, bus, seed, clock, rec)
-        if trace is not None:
+        if trace is not None or rec.observers:
             agent.on_publish = rec.on_publish
         print(f"agent {args.id} ({args.role}) epoch {agreement.epoch_unix_s:.3f} "
               f"({agreement.source}) speed {args.speed:g}", flush=True)
@@ -287,6 +303,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if trace is not None:
             trace.close()     # the rows so far, whatever ended the run (closing is idempotent)
+        if views is not None:
+            views.close()     # the MCAP file's summary, whatever ended the run
         if bridge is not None:
             bridge.stop()
         if agent is not None:

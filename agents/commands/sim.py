@@ -11,6 +11,7 @@ from swarm_relnav.sim.summary import summary_table
 
 from ..runner import SwarmRunner
 from ..scenario import BUILTIN, load_scenario
+from ..viz import outputs as viz
 
 NAME = "sim"
 HELP = "run a scenario (default paper_circle) in the in-process swarm simulator"
@@ -27,6 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-trace", action="store_true",
                    help="write no trace CSV files (and so no plots)")
+    viz.add_arguments(p, live=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,8 +39,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("swarm-relnav-out") / f"{sc.name}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
     print(f"swarm-relnav sim: {sc.name} (seed {seed}, {sc.duration_s:g} s simulated) -> {out}/")
-    with Progress(sc.duration_s) as progress:
-        result = SwarmRunner(sc, seed, out, trace=not args.no_trace, progress=progress).run()
+    with Progress(sc.duration_s) as progress, viz.open_outputs(args, sc) as views:
+        runner = SwarmRunner(sc, seed, out, trace=not args.no_trace, progress=progress)
+        runner.observers += views.observers(runner.world)
+        result = runner.run()
     write_metrics(out / "metrics.json", result.metrics)
     print(summary_table(result.metrics, paper=sc.paper_comparison))
     written = [out / "metrics.json"]
