@@ -1,6 +1,6 @@
 """`sim --mcap` and `agent --mcap`: the Foxglove channels recorded to MCAP, read back with the
 independent `mcap` reader (and `mcap-protobuf-support` to decode the protobuf messages
-from the schemas in the file)."""
+from the schemas in the file); the agent's ``--rosbag2`` beside it."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
 
 from agents.cli import main as cli_main
 from swarm_relnav.laser import ScanGeometry
@@ -119,13 +121,15 @@ def test_sim_mcap_messages_decode_in_their_frames(sim_run):
     assert np.all(size > 0) and np.all(size < 5.0)
 
 
-def test_agent_mcap_records_its_own_channels(tmp_path):
-    """A UAV agent alone (no fixes reach it) records its pose, truth, sigma and health."""
+def test_agent_records_its_own_channels_and_bag(tmp_path):
+    """A UAV agent alone (no fixes reach it) records its pose, truth, sigma and health to
+    MCAP, and its odometry to a ROS 2 bag stamped with the given epoch plus swarm time."""
     sc = short_paper(tmp_path, 30.0, 1)
     f = tmp_path / "uav1.mcap"
+    epoch = round(time.time() + 4, 3)
     pr = Proc("agent", "uav", "--scenario", str(sc), "--id", "uav1", "--speed", "6",
-              "--listen", f"tcp/127.0.0.1:{free_tcp_port()}",
-              "--epoch", f"{time.time() + 4:.3f}", "--mcap", str(f))
+              "--listen", f"tcp/127.0.0.1:{free_tcp_port()}", "--epoch", f"{epoch:.3f}",
+              "--mcap", str(f), "--rosbag2", str(tmp_path / "bag"))
     pr.expect(r"agent uav1 done", timeout_s=60)
     assert pr.wait(20) == 0
     chans, counts, times, js = read_mcap(f)
@@ -134,6 +138,14 @@ def test_agent_mcap_records_its_own_channels(tmp_path):
         assert topic in chans, topic
     assert counts["/uav1/pose"] == counts["/uav1/error"] > 50
     assert np.all(np.diff(times) >= 0)
+    with AnyReader([tmp_path / "bag"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as r:
+        odom = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()
+                if c.topic == "/uav1/odom"]
+    t_s = [m["t_s"] for m in js["/uav1/error"]]
+    assert len(odom) == len(t_s)
+    for o, t in zip(odom, t_s, strict=True):
+        assert o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 == pytest.approx(epoch + t,
+                                                                                   abs=2e-6)
 
 
 def test_mcap_without_the_sdk_is_a_one_line_error(tmp_path, monkeypatch, capsys):

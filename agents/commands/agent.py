@@ -277,7 +277,7 @@ def run(args: argparse.Namespace) -> int:
         if args.out:
             trace = TraceWriter(Path(args.out) / f"trace-{args.id}")
         rec = _Recorder(world, None if trace is None else AgentTracer(world, trace))
-        views = viz.open_outputs(args, sc, clock=clock.now)
+        views = viz.open_outputs(args, sc, clock=clock)
         rec.observers += views.observers(world)
         agent, bridge = _make_agent(args, spec, sc, world, bus, seed, clock, rec)
         if trace is not None or rec.observers:

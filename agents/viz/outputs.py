@@ -1,9 +1,10 @@
-"""The ``--mcap``, ``--foxglove``, ``--port`` and ``--speed`` options of ``sim`` and ``agent``.
+"""The ``--mcap``, ``--rosbag2``, ``--foxglove``, ``--port`` and ``--speed`` options of
+``sim`` and ``agent``.
 
 `add_arguments` declares them; `open_outputs` opens what they ask for (an MCAP
-file, a Foxglove WebSocket server: both read one `FoxgloveSink`) and gives the
-observers to attach, and closes them at the end. Without any of the options it
-imports nothing, so the default install runs without the ``viz`` extra.
+file, a Foxglove WebSocket server: both read one `FoxgloveSink`; a ROS 2 bag) and
+gives the observers to attach, and closes them at the end. Without any of the
+options it imports nothing, so the default install runs without the ``viz`` extra.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ def add_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
     g.add_argument("--mcap", metavar="FILE",
                    help="record the run's Foxglove channels into an MCAP file "
                         "(needs pip install 'swarm-relnav[viz]')")
+    g.add_argument("--rosbag2", metavar="DIR",
+                   help="record the run as a ROS 2 bag (a new folder) of standard messages")
     if live:
         g.add_argument("--foxglove", action="store_true",
                        help="stream the run to Foxglove over a WebSocket server")
@@ -69,12 +72,17 @@ class Pacer:
 class Outputs:
     """What the options opened: a sink with its MCAP writer and server, and a pacer."""
 
-    def __init__(self, sc, *, mcap: Path | None, port: int | None, speed: float | None,
-                 clock=None) -> None:
+    def __init__(self, sc, *, mcap: Path | None, rosbag2: Path | None, port: int | None,
+                 speed: float | None, clock=None) -> None:
         self.sc = sc
         self.clock = clock
-        self.sink = self.writer = self.server = None
+        self.sink = self.writer = self.server = self.bag = None
         self.pacer = Pacer(speed) if speed else None
+        if rosbag2 is not None:
+            from .rosbag2 import Ros2BagObserver
+
+            epoch = time.time() if clock is None else clock.epoch_unix_s
+            self.bag = Ros2BagObserver(rosbag2, epoch, None if clock is None else clock.now)
         if mcap is not None or port is not None:
             from .observer import JSON_SCHEMAS
             from .sink import FoxgloveSink
@@ -98,7 +106,10 @@ class Outputs:
         if self.sink is not None:
             from .observer import VizObserver
 
-            obs.append(VizObserver(self.sink, self.sc, world, clock=self.clock))
+            obs.append(VizObserver(self.sink, self.sc, world,
+                                   clock=None if self.clock is None else self.clock.now))
+        if self.bag is not None:
+            obs.append(self.bag)
         if self.pacer is not None:
             obs.append(self.pacer)
         return obs
@@ -119,6 +130,8 @@ class Outputs:
             self.server = None
         if self.sink is not None:
             self.sink.close()
+        if self.bag is not None:
+            self.bag.close()
 
 
 def check_arguments(args: argparse.Namespace, *, live: bool) -> bool:
@@ -126,6 +139,9 @@ def check_arguments(args: argparse.Namespace, *, live: bool) -> bool:
     SDK and it is missing; return whether a live server is asked for."""
     if args.mcap is not None:
         require_sdk("--mcap")
+    if args.rosbag2 is not None and Path(args.rosbag2).exists():
+        raise ConfigError(f"--rosbag2 {args.rosbag2}: exists (a bag is written into a new "
+                          "folder)")
     if not live:
         return False
     if args.speed is not None and not (math.isfinite(args.speed) and args.speed >= 0):
@@ -141,12 +157,14 @@ def open_outputs(args: argparse.Namespace, sc, clock=None) -> Outputs:
     """Open what ``args`` ask for (`add_arguments`); the caller closes the `Outputs` (or
     uses it as a context manager).
 
-    ``clock``: swarm time now, s, for log times in an agent process (whose ``--speed`` is
-    its own and which has no live options); None in the simulator, which sets it per step.
+    ``clock``: an agent process's `agents.realtime.SwarmClock` (log times, the bag's epoch;
+    its ``--speed`` is its own and it has no live options); None in the simulator, which
+    sets the time per step and whose bag epoch is the UNIX time the run starts.
     """
     live = check_arguments(args, live=clock is None)
     speed = args.speed if clock is None else None
     if live and speed is None:
         speed = 1.0
     return Outputs(sc, mcap=None if args.mcap is None else Path(args.mcap),
+                   rosbag2=None if args.rosbag2 is None else Path(args.rosbag2),
                    port=args.port if live else None, speed=speed, clock=clock)
