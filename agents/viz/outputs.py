@@ -99,6 +99,7 @@ class Outputs:
 
             self.server = foxglove.start_server(name=f"swarm-relnav {sc.name}", port=port,
                                                 context=self.sink.context)
+            print(f"foxglove: ws://127.0.0.1:{self.server.port}", flush=True)
 
     def observers(self, world=None) -> list:
         """Observers to attach to the runner (or the agent), truth from ``world``."""
