@@ -5,6 +5,7 @@ from the schemas in the file); the agent's ``--rosbag2`` beside it."""
 from __future__ import annotations
 
 import json
+import re
 import sys
 import time
 from collections import Counter
@@ -21,7 +22,7 @@ from agents.cli import main as cli_main
 from swarm_relnav.laser import ScanGeometry
 from swarm_relnav.sim.trace import read_trace
 from tests.conftest import free_tcp_port
-from tests.test_agent_processes import Proc, short_paper
+from tests.test_agent_processes import REPO, Proc, short_paper
 
 FOXGLOVE_TOPICS = {
     "/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate",
@@ -156,3 +157,17 @@ def test_mcap_without_the_sdk_is_a_one_line_error(tmp_path, monkeypatch, capsys)
     assert rc == 2 and len(err) == 1
     assert "pip install 'swarm-relnav[viz]'" in err[0] and "--mcap" in err[0]
     assert not (tmp_path / "metrics.json").exists()
+
+
+def test_shipped_layout_is_the_generated_one_and_names_recorded_topics(sim_run):
+    """docs/foxglove-layout.json is `agents.viz.layout.layout()`, and every topic its panels
+    read is a channel of a sim recording."""
+    from agents.viz.layout import layout
+
+    shipped = json.loads((REPO / "docs" / "foxglove-layout.json").read_text(encoding="utf-8"))
+    assert shipped == json.loads(layout().to_json())
+    chans, _, _, _ = read_mcap(sim_run / "run.mcap")
+    text = json.dumps(shipped)
+    named = set(re.findall(r'"(/[a-z0-9_/]+?)(?:\.[a-z0-9_]+)?"', text))
+    assert {"/log", "/uavs", "/uav1/error", "/uav1/sigma", "/uav1/fusion"} <= named
+    assert named <= set(chans), named - set(chans)
