@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import json
 import shutil
+import socket
 import subprocess
 import threading
 
 import numpy as np
 import pytest
 
+from agents.cli import main as cli_main
 from swarm_relnav.bus import RelnavBus, zenoh_config
 from swarm_relnav.wire import NavState, RelativeFix
 from tests.conftest import free_tcp_port
@@ -99,3 +101,16 @@ def test_view_bridges_zenoh_messages_to_the_protocols_client(node_client):
     adv = {c["topic"]: c["schemaName"] for c in got["advertised"]}
     assert adv["/uav1/pose"] == "foxglove.PoseInFrame" and adv["/fixes"] == "foxglove.SceneUpdate"
     assert got["firstJson"]["/uav1/sigma"]["std_n_m"] == pytest.approx(0.2)
+
+
+
+def test_a_taken_port_is_a_one_line_error(capsys, tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert cli_main(["view", "--port", str(port)]) == 2
+        assert cli_main(["sim", "--foxglove", "--port", str(port), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(f"--port {port}" in line for line in err)
+    assert not (tmp_path / "metrics.json").exists()

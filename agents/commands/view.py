@@ -41,18 +41,16 @@ def run(args: argparse.Namespace) -> int:
     require_sdk("view")
     if not 0 <= args.port <= 65535:
         raise ConfigError(f"--port must be 0..65535, got {args.port}")
-    import foxglove
-
     from ..viz.bridge import ZenohBridge
     from ..viz.observer import JSON_SCHEMAS, VizObserver
+    from ..viz.outputs import start_server
     from ..viz.sink import FoxgloveSink
 
     conf = config_from_args(args)
+    sink = FoxgloveSink(JSON_SCHEMAS)
+    server = start_server(f"swarm-relnav view {args.swarm}", args.host, args.port, sink.context)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    sink = FoxgloveSink(JSON_SCHEMAS)
-    server = foxglove.start_server(name=f"swarm-relnav view {args.swarm}", host=args.host,
-                                   port=args.port, context=sink.context)
     bridge = None
     try:
         with RelnavBus.open(conf, args.swarm, clock=time.perf_counter) as bus:

@@ -18,7 +18,7 @@ from swarm_relnav.errors import ConfigError
 
 from . import require_sdk
 
-__all__ = ["add_arguments", "check_arguments", "open_outputs", "Outputs", "Pacer"]
+__all__ = ["add_arguments", "check_arguments", "open_outputs", "start_server", "Outputs", "Pacer"]
 
 
 def add_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
@@ -38,6 +38,17 @@ def add_arguments(p: argparse.ArgumentParser, *, live: bool) -> None:
         g.add_argument("--speed", type=float, metavar="X",
                        help="pace the run at X times real time (default: 1 with --foxglove, "
                             "else full speed; 0: full speed)")
+
+
+def start_server(name: str, host: str, port: int, context):
+    """A Foxglove WebSocket server on ``host:port`` for ``context``; `ConfigError` naming the
+    port when it cannot bind."""
+    import foxglove
+
+    try:
+        return foxglove.start_server(name=name, host=host, port=port, context=context)
+    except RuntimeError as exc:
+        raise ConfigError(f"--port {port}: {exc}") from None
 
 
 class Pacer:
@@ -88,18 +99,16 @@ class Outputs:
             from .sink import FoxgloveSink
 
             self.sink = FoxgloveSink(JSON_SCHEMAS)
+        if port is not None:
+            self.server = start_server(f"swarm-relnav {sc.name}", "127.0.0.1", port,
+                                       self.sink.context)
+            print(f"foxglove: ws://127.0.0.1:{self.server.port}", flush=True)
         if mcap is not None:
             import foxglove
 
             mcap.parent.mkdir(parents=True, exist_ok=True)
             self.writer = foxglove.open_mcap(mcap, allow_overwrite=True,
                                              context=self.sink.context)
-        if port is not None:
-            import foxglove
-
-            self.server = foxglove.start_server(name=f"swarm-relnav {sc.name}", port=port,
-                                                context=self.sink.context)
-            print(f"foxglove: ws://127.0.0.1:{self.server.port}", flush=True)
 
     def observers(self, world=None) -> list:
         """Observers to attach to the runner (or the agent), truth from ``world``."""
