@@ -174,7 +174,8 @@ class _Recorder:
             o.published(key, msg)
 
     def stepper(self, agent):
-        """``agent.step``, followed for a traced UAV by the rows of the fixes it handled."""
+        """``agent.step``, followed for a UAV by the trace rows and observer calls of the fixes
+        it handled."""
         if (self.tracer is None and not self.observers) or not isinstance(agent, UavAgent):
             return agent.step
 
