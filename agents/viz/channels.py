@@ -32,7 +32,7 @@ __all__ = [
     "ns_of", "world_transform", "frame_transform", "pose_in_frame", "path", "ellipsoid",
     "uav_entities", "static_scene", "rover_entities", "laser_scan", "fix_entity",
     "fusion_record", "series_record", "health_record", "aiding_record", "aiding_log",
-    "kind_color",
+    "kind_color", "state_transform", "N_SIGMA", "FIX_LIFETIME_S",
 ]
 
 NAV_FRAME = "n"
