@@ -13,6 +13,7 @@ from ..progress import Progress
 from ..runner import SwarmRunner
 from ..scenario import BUILTIN, load_scenario, write_resolved_scenario
 from ..summary import summary_table
+from ..viz import outputs as viz
 
 NAME = "sim"
 HELP = "run a scenario (default paper_circle) in the in-process swarm simulator"
@@ -32,6 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-trace", action="store_true",
                    help="write no trace CSV files (and so no plots)")
+    viz.add_arguments(p, live=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,8 +45,9 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     resolved = write_resolved_scenario(replace(sc, seed=seed), out)
     print(f"swarm-relnav sim: {sc.name} (seed {seed}, {sc.duration_s:g} s simulated) -> {out}/")
-    with Progress(sc.duration_s) as progress:
+    with Progress(sc.duration_s) as progress, viz.open_outputs(args, sc) as views:
         runner = SwarmRunner(sc, seed, out, trace=not args.no_trace, progress=progress)
+        runner.observers += views.observers(runner.world)
         result = runner.run()
     write_metrics(out / "metrics.json", result.metrics)
     write_series(out / "series.json", build_series(runner.uav_metrics))
