@@ -64,10 +64,14 @@ def _get(d: dict, key: str):
 
 
 def _float(d: dict, key: str) -> float:
+    """A float64 field; a msgpack integer is taken as its float value (encoders such as
+    JavaScript's write integral doubles like ``0.0`` as integers), a bool never is."""
     x = _get(d, key)
-    if type(x) is not float:
-        raise FieldTypeError(f"{key}: expected a float64, got {type(x).__name__}")
-    return x
+    if type(x) is float:
+        return x
+    if type(x) is int:
+        return float(x)
+    raise FieldTypeError(f"{key}: expected a float64, got {type(x).__name__}")
 
 
 def _int(d: dict, key: str) -> int:
@@ -85,16 +89,21 @@ def _str(d: dict, key: str) -> str:
 
 
 _FLOAT_ONLY = {float}
+_NUMBER_TYPES = frozenset((float, int))
 
 
 def _floats(d: dict, key: str, n: int) -> list:
+    """An array of ``n`` finite float64; integer elements become floats (see `_float`)."""
     x = _get(d, key)
     if type(x) is not list:
         raise FieldTypeError(f"{key}: expected an array, got {type(x).__name__}")
     if len(x) != n:
         raise ArrayLengthError(f"{key}: expected {n} elements, got {len(x)}")
-    if set(map(type, x)) != _FLOAT_ONLY:
-        raise FieldTypeError(f"{key}: elements must be float64")
+    types = set(map(type, x))
+    if types != _FLOAT_ONLY:
+        if not types <= _NUMBER_TYPES:
+            raise FieldTypeError(f"{key}: elements must be numbers (float64 or integer)")
+        x = list(map(float, x))
     if not all(map(math.isfinite, x)):
         raise NonFiniteError(f"{key}: contains NaN or infinity")
     return x
