@@ -16,8 +16,7 @@ import pytest
 from agents.cli import main as cli_main
 from swarm_relnav.bus import RelnavBus, zenoh_config
 from swarm_relnav.wire import NavState, RelativeFix
-from tests.conftest import free_tcp_port
-from tests.test_agent_processes import REPO, Proc
+from tests.conftest import AGENTS, REPO, ChildProcess, free_tcp_port
 
 JS = REPO / "tests" / "js"
 
@@ -46,8 +45,8 @@ def run_client(cmd: list[str], url: str, topics: list[str], n_min: int,
 def test_sim_foxglove_streams_the_run_to_the_protocols_client(node_client, tmp_path):
     """Given `sim --foxglove` at 4x, the client sees the channels advertised with their
     schemas, subscribes and receives poses, transforms, σ series and fusion records."""
-    sim = Proc("sim", "paper_circle", "--out", str(tmp_path), "--no-plots", "--no-trace",
-               "--foxglove", "--port", "0", "--speed", "4")
+    sim = ChildProcess([*AGENTS, "sim", "paper_circle", "--out", str(tmp_path), "--no-plots",
+                        "--no-trace", "--foxglove", "--port", "0", "--speed", "4"])
     try:
         url = sim.expect(r"foxglove: (ws://\S+)", timeout_s=60).group(1)
         topics = ["/tf", "/uav1/pose", "/uavs", "/ugv1/scan", "/uav1/sigma", "/uav1/fusion"]
@@ -67,7 +66,7 @@ def test_view_bridges_zenoh_messages_to_the_protocols_client(node_client):
     """Given `view` listening on loopback and a plain bus publishing a UAV's state and
     camera fixes, the client receives them on the view's channels."""
     port = free_tcp_port()
-    view = Proc("view", "--port", "0", "--listen", f"tcp/127.0.0.1:{port}")
+    view = ChildProcess([*AGENTS, "view", "--port", "0", "--listen", f"tcp/127.0.0.1:{port}"])
     stop = threading.Event()
     try:
         url = view.expect(r"view: (ws://\S+) swarm default", timeout_s=60).group(1)

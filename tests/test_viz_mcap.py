@@ -21,8 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 from agents.cli import main as cli_main
 from swarm_relnav.laser import ScanGeometry
 from swarm_relnav.sim.trace import read_trace
-from tests.conftest import free_tcp_port
-from tests.test_agent_processes import REPO, Proc, short_paper
+from tests.conftest import AGENTS, REPO, ChildProcess, free_tcp_port, short_paper
 
 FOXGLOVE_TOPICS = {
     "/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate",
@@ -128,9 +127,10 @@ def test_agent_records_its_own_channels_and_bag(tmp_path):
     sc = short_paper(tmp_path, 30.0, 1)
     f = tmp_path / "uav1.mcap"
     epoch = round(time.time() + 4, 3)
-    pr = Proc("agent", "uav", "--scenario", str(sc), "--id", "uav1", "--speed", "6",
-              "--listen", f"tcp/127.0.0.1:{free_tcp_port()}", "--epoch", f"{epoch:.3f}",
-              "--mcap", str(f), "--rosbag2", str(tmp_path / "bag"))
+    pr = ChildProcess([*AGENTS, "agent", "uav", "--scenario", str(sc), "--id", "uav1",
+                       "--speed", "6", "--listen", f"tcp/127.0.0.1:{free_tcp_port()}",
+                       "--epoch", f"{epoch:.3f}", "--mcap", str(f), "--rosbag2",
+                       str(tmp_path / "bag")])
     pr.expect(r"agent uav1 done", timeout_s=60)
     assert pr.wait(20) == 0
     chans, counts, times, js = read_mcap(f)

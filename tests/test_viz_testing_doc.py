@@ -12,7 +12,7 @@ import tomllib
 
 import pytest
 
-from tests.test_agent_processes import REPO
+from tests.conftest import REPO
 
 DOC = REPO / "docs" / "testing.md"
 

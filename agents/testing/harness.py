@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import zenoh
 
-from swarm_relnav.bus import RelnavBus, fix_key, zenoh_config
+from swarm_relnav.bus import UNNUMBERED, RelnavBus, zenoh_config
 from swarm_relnav.ekf import EkfConfig
 from swarm_relnav.wire import RelativeFix
 
@@ -57,8 +57,8 @@ class RelnavClient:
     def __init__(self, bus: RelnavBus) -> None:
         self.bus = bus
 
-    def publish(self, msg) -> str:
-        """Publish any wire message; returns its key."""
+    def publish(self, msg):
+        """Publish any wire message (the bus numbers it); returns it as sent."""
         return self.bus.publish(msg)
 
     def publish_fix(self, kind: str, src: str, target: str, t_s: float,
@@ -67,14 +67,12 @@ class RelnavClient:
                     n_rays: int = 0, n_scans: int = 1, method: str | None = None) -> RelativeFix:
         """Publish a `RelativeFix` of ``kind`` from ``src`` for ``target`` at swarm time
         ``t_s``: position ``p_n`` (m, n frame) with covariance ``cov_n`` (3, 3) m², seen from
-        ``obs_p_n`` (m, n); the sequence number counts per key. Returns the fix."""
+        ``obs_p_n`` (m, n); the bus numbers it per key. Returns the fix as sent."""
         p = np.asarray(p_n, dtype=float)
         obs = np.asarray(obs_p_n, dtype=float)
-        seq = self.bus.next_seq(fix_key(kind, src, target, self.bus.swarm))
-        fix = RelativeFix(src, seq, float(t_s), kind, target, p, np.asarray(cov_n, float),
-                          p - obs, obs, n_rays, n_scans, quality, method)
-        self.bus.publish(fix)
-        return fix
+        fix = RelativeFix(src, UNNUMBERED, float(t_s), kind, target, p,
+                          np.asarray(cov_n, float), p - obs, obs, n_rays, n_scans, quality, method)
+        return self.bus.publish(fix)
 
     def wait_for(self, keyexpr: str, predicate: Callable[[object], bool] = lambda m: True, *,
                  timeout_s: float = 10.0):
