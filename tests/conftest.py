@@ -316,12 +316,19 @@ def _running_children() -> list[tuple[int, str]]:
     return out
 
 
+#: multiprocessing's own servers: started once per interpreter (the campaign's local engine
+#: forks its runs from a forkserver) and stopped when the interpreter exits.
+_INTERPRETER_HELPERS = ("from multiprocessing.forkserver import main",
+                        "from multiprocessing.resource_tracker import main")
+
+
 @pytest.fixture(autouse=True)
 def no_child_left_running() -> Iterator[None]:
     """Fail a test that leaves a child process running; kill those by pid."""
     before = {pid for pid, _ in _running_children()}
     yield
-    left = [(pid, cmd) for pid, cmd in _running_children() if pid not in before]
+    left = [(pid, cmd) for pid, cmd in _running_children()
+            if pid not in before and not any(h in cmd for h in _INTERPRETER_HELPERS)]
     for pid, _ in left:
         try:
             os.kill(pid, signal.SIGKILL)
