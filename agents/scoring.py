@@ -32,5 +32,5 @@ def sample_uav(world: World, m: UavMetrics, agent: UavAgent, t: float) -> tuple[
     nees = float("nan")
     if t >= agent.spec.takeoff_s:
         ekf = agent.ekf
-        nees = m.add_sample(t, p_true, ekf.p_n, ekf.P[0:3, 0:3], agent.p_ins_n)
+        nees = m.add_sample(t, p_true, ekf.p_n, ekf.pos_cov_n, agent.p_ins_n)
     return p_true, nees

@@ -26,20 +26,39 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 
 from .earth import LinearGravity, Origin
 from .errors import InputError
+from .rotation import quat_mul_tuple, rotvec_to_quat_tuple
 
 __all__ = [
-    "InsState", "Strapdown", "strapdown_step", "gravity_tuples", "rv_quat", "vec3",
-    "check_imu_sample",
+    "NominalState", "InsState", "Strapdown", "strapdown_step", "gravity_tuples", "vec3",
+    "check_imu_sample", "unit_quaternion",
 ]
 
-# Nominal state layout of a flat tuple used in the hot loop.
-# p_n[0:3], v_n[3:6], q_nb[6:10] (w, x, y, z)
-Nominal = tuple
+class NominalState(NamedTuple):
+    """The nominal (whole-state) navigation solution, as float tuples.
+
+    ``p_n`` (3, m) and ``v_n`` (3, m/s) in n, ``q_nb`` (4, ``[w, x, y, z]``, body to
+    n), and the sensor biases removed from every IMU sample before the
+    mechanisation, ``ba_b`` (3, m/s^2) and ``bg_b`` (3, rad/s), in b. ``aux``: the
+    nominal values of any error-state blocks after the 15 core ones, flat in layout
+    order (`swarm_relnav.ekf.state.StateLayout`; empty for the core filter).
+
+    An immutable record: a NamedTuple rather than a frozen dataclass because one is
+    built per IMU sample, and a NamedTuple is made at well under half the cost.
+    """
+
+    p_n: tuple[float, float, float]
+    v_n: tuple[float, float, float]
+    q_nb: tuple[float, float, float, float]
+    ba_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    bg_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    aux: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -52,6 +71,11 @@ class InsState:
     q_nb: np.ndarray
 
 
+# All six fields, positionally, without the keyword handling of NominalState(...): the
+# mechanisation builds one per IMU sample.
+_new_nominal = partial(tuple.__new__, NominalState)
+
+
 def vec3(x, name: str) -> tuple[float, float, float]:
     """A finite 3-vector as a float tuple; `InputError` naming ``name`` otherwise."""
     try:
@@ -59,7 +83,10 @@ def vec3(x, name: str) -> tuple[float, float, float]:
         a, b, c = float(a), float(b), float(c)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be a 3-vector of numbers, got {x!r}") from exc
-    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+    s = a + b + c
+    # s - s is 0 unless s is NaN or infinite: one test per sample in the common case; the
+    # three-way test tells an overflow of the sum from a component that is not finite.
+    if s - s != 0.0 and not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
         raise InputError(f"{name} must be finite, got {(a, b, c)}")
     return a, b, c
 
@@ -74,32 +101,8 @@ def check_imu_sample(t: float, t_last: float, w_ib_b, f_b) -> tuple[float, tuple
     return t, vec3(w_ib_b, "w_ib_b"), vec3(f_b, "f_b")
 
 
-def _qmul(p, q):
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    )
-
-
-def rv_quat(x: float, y: float, z: float) -> tuple:
-    """Quaternion of the rotation vector ``(x, y, z)`` (rad), on floats."""
-    a2 = x * x + y * y + z * z
-    if a2 < 1e-8:
-        c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
-        s = 0.5 - a2 / 48.0
-    else:
-        a = math.sqrt(a2)
-        c = math.cos(0.5 * a)
-        s = math.sin(0.5 * a) / a
-    return (c, s * x, s * y, s * z)
-
-
 def strapdown_step(
-    nom: Nominal,
+    nom: NominalState,
     w0: tuple,
     f0: tuple,
     w1: tuple,
@@ -108,14 +111,15 @@ def strapdown_step(
     w_ie_n: tuple,
     gravity: tuple,
     q_ie: tuple | None = None,
-) -> tuple[Nominal, tuple]:
+) -> tuple[NominalState, tuple]:
     """Advance the nominal state over one interval of length ``T`` (s).
 
     Parameters
     ----------
-    nom : flat tuple ``(p_n[3], v_n[3], q_nb[4])``.
-    w0, f0, w1, f1 : bias-corrected ``w_ib_b`` (rad/s) and ``f_b`` (m/s^2)
-        at the start and end of the interval.
+    nom : the state at the start; its biases ``ba_b``, ``bg_b`` are removed from the
+        samples and carried over unchanged.
+    w0, f0, w1, f1 : measured ``w_ib_b`` (rad/s) and ``f_b`` (m/s^2), in b, at the
+        start and end of the interval.
     w_ie_n : Earth rate in n.
     gravity : ``(g0_n, G_nn)`` of a `LinearGravity` as float tuples, 3 and 9 long
         (`gravity_tuples`).
@@ -124,14 +128,18 @@ def strapdown_step(
 
     Returns
     -------
-    new nominal tuple, and the specific force in n at mid-interval (m/s^2),
+    the new `NominalState`, and the specific force in n at mid-interval (m/s^2),
     which the error-state propagation needs.
     """
-    px, py, pz, vx, vy, vz, qw, qx, qy, qz = nom
-    ax, ay, az = w0
-    bx, by, bz = w1
-    cx, cy, cz = f0
-    ex, ey, ez = f1
+    px, py, pz = nom.p_n
+    vx, vy, vz = nom.v_n
+    qw, qx, qy, qz = q_nb = nom.q_nb
+    gbx, gby, gbz = nom.bg_b
+    abx, aby, abz = nom.ba_b
+    ax, ay, az = w0[0] - gbx, w0[1] - gby, w0[2] - gbz
+    bx, by, bz = w1[0] - gbx, w1[1] - gby, w1[2] - gbz
+    cx, cy, cz = f0[0] - abx, f0[1] - aby, f0[2] - abz
+    ex, ey, ez = f1[0] - abx, f1[1] - aby, f1[2] - abz
     hT = 0.5 * T
     T2 = T * T
     # Attitude increment: alpha + coning (T^2/12) w0 x w1 (Savage eq. 36, two samples).
@@ -177,22 +185,34 @@ def strapdown_step(
     nvy = vy + dny + (gy - 2.0 * (wz * vmx - wx * vmz)) * T
     nvz = vz + dnz + (gz - 2.0 * (wx * vmy - wy * vmx)) * T
     # Attitude: q_nb(k) = q(-w_ie T) * q_nb(k-1) * q(phi).
-    r = rv_quat(phx, phy, phz)
+    r = rotvec_to_quat_tuple(phx, phy, phz)
     if q_ie is None:
-        q_ie = rv_quat(-wx * T, -wy * T, -wz * T)
-    q1 = _qmul(q_ie, _qmul((qw, qx, qy, qz), r))
+        q_ie = rotvec_to_quat_tuple(-wx * T, -wy * T, -wz * T)
+    q1 = quat_mul_tuple(q_ie, quat_mul_tuple(q_nb, r))
     n = 1.0 / math.sqrt(q1[0] * q1[0] + q1[1] * q1[1] + q1[2] * q1[2] + q1[3] * q1[3])
     inv_T = 1.0 / T
-    return (
-        px + (vx + nvx) * hT, py + (vy + nvy) * hT, pz + (vz + nvz) * hT,
-        nvx, nvy, nvz,
-        q1[0] * n, q1[1] * n, q1[2] * n, q1[3] * n,
-    ), (dnx * inv_T, dny * inv_T, dnz * inv_T)
+    return _new_nominal((
+        (px + (vx + nvx) * hT, py + (vy + nvy) * hT, pz + (vz + nvz) * hT),
+        (nvx, nvy, nvz),
+        (q1[0] * n, q1[1] * n, q1[2] * n, q1[3] * n),
+        nom.ba_b, nom.bg_b, nom.aux,
+    )), (dnx * inv_T, dny * inv_T, dnz * inv_T)
 
 
 def gravity_tuples(gravity: LinearGravity) -> tuple:
     """``(g0_n, G_nn)`` of ``gravity`` as flat float tuples for `strapdown_step`."""
     return tuple(gravity.g0_n.tolist()), tuple(gravity.G_nn.ravel().tolist())
+
+
+def unit_quaternion(q_nb, name: str = "q_nb") -> tuple[float, float, float, float]:
+    """A unit quaternion ``[w, x, y, z]`` (norm within 1e-6 of 1) normalised, as floats.
+
+    `InputError` naming ``name`` otherwise.
+    """
+    q = np.asarray(q_nb, dtype=float)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-6:
+        raise InputError(f"{name} must be a unit quaternion [w, x, y, z], got {q_nb!r}")
+    return tuple((q / np.linalg.norm(q)).tolist())
 
 
 class Strapdown:
@@ -207,7 +227,7 @@ class Strapdown:
         self.origin = Origin.from_tuple(origin_lla)
         self._gravity = gravity_tuples(self.origin.gravity_model())
         self._w_ie_n = tuple(self.origin.earth_rate_n().tolist())
-        self._nom: Nominal | None = None
+        self._nom: NominalState | None = None
         self._t = -math.inf
         self._last: tuple | None = None
         self._ba = (0.0, 0.0, 0.0)
@@ -217,14 +237,13 @@ class Strapdown:
         """Constant sensor biases to remove from every sample (e.g. from ground alignment)."""
         self._ba = vec3(accel_bias_m_s2, "accel_bias_m_s2")
         self._bg = vec3(gyro_bias_rad_s, "gyro_bias_rad_s")
+        if self._nom is not None:
+            self._nom = self._nom._replace(ba_b=self._ba, bg_b=self._bg)
 
     def initialize(self, t: float, p_n, v_n, q_nb) -> None:
         """Set the solution at time ``t`` (s)."""
-        q = np.asarray(q_nb, dtype=float)
-        if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-6:
-            raise InputError(f"q_nb must be a unit quaternion [w, x, y, z], got {q_nb!r}")
-        q = q / np.linalg.norm(q)
-        self._nom = vec3(p_n, "p_n") + vec3(v_n, "v_n") + tuple(q.tolist())
+        q = unit_quaternion(q_nb)
+        self._nom = NominalState(vec3(p_n, "p_n"), vec3(v_n, "v_n"), q, self._ba, self._bg)
         self._t = float(t)
         self._last = None
 
@@ -234,14 +253,9 @@ class Strapdown:
             raise InputError("Strapdown.propagate called before initialize")
         if self._last is None and t == self._t:
             _, w, f = check_imu_sample(t, -math.inf, w_ib_b, f_b)
-            ba, bg = self._ba, self._bg
-            self._last = ((w[0] - bg[0], w[1] - bg[1], w[2] - bg[2]),
-                          (f[0] - ba[0], f[1] - ba[1], f[2] - ba[2]))
+            self._last = (w, f)
             return
         t, w, f = check_imu_sample(t, self._t, w_ib_b, f_b)
-        ba, bg = self._ba, self._bg
-        w = (w[0] - bg[0], w[1] - bg[1], w[2] - bg[2])
-        f = (f[0] - ba[0], f[1] - ba[1], f[2] - ba[2])
         w0, f0 = self._last if self._last is not None else (w, f)
         self._nom, _ = strapdown_step(self._nom, w0, f0, w, f, t - self._t, self._w_ie_n,
                                       self._gravity)
@@ -251,7 +265,7 @@ class Strapdown:
     @property
     def state(self) -> InsState:
         nom = self._nom
-        return InsState(self._t, np.array(nom[0:3]), np.array(nom[3:6]), np.array(nom[6:10]))
+        return InsState(self._t, np.array(nom.p_n), np.array(nom.v_n), np.array(nom.q_nb))
 
     @property
     def t(self) -> float:
@@ -259,12 +273,12 @@ class Strapdown:
 
     @property
     def p_n(self) -> np.ndarray:
-        return np.array(self._nom[0:3])
+        return np.array(self._nom.p_n)
 
     @property
     def v_n(self) -> np.ndarray:
-        return np.array(self._nom[3:6])
+        return np.array(self._nom.v_n)
 
     @property
     def q_nb(self) -> np.ndarray:
-        return np.array(self._nom[6:10])
+        return np.array(self._nom.q_nb)

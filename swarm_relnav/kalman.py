@@ -19,7 +19,7 @@ from .errors import InputError
 __all__ = [
     "Correction", "correct", "correct_blocks", "chol_inverse", "sym3_inverse", "gate_threshold",
     "van_loan",
-    "check_covariance",
+    "check_covariance3",
 ]
 
 
@@ -220,43 +220,30 @@ def van_loan(F: np.ndarray, Qc: np.ndarray, T: float) -> tuple[np.ndarray, np.nd
     return Phi, 0.5 * (Qd + Qd.T)
 
 
-def check_covariance(cov, n: int, name: str, rel_tol: float = 1e-9) -> np.ndarray:
-    """``cov`` as an (n, n) float array if finite, symmetric and PSD; else `InputError`.
+def check_covariance3(cov, name: str, rel_tol: float = 1e-9) -> np.ndarray:
+    """``cov`` as a (3, 3) float array if finite, symmetric and PSD; else `InputError`.
 
-    Accepts a flat row-major sequence of ``n * n`` numbers too. PSD is
-    tested as "``cov + rel_tol * max|cov| * I`` has a Cholesky factor".
+    Accepts a flat row-major sequence of 9 numbers too. Symmetric means to
+    ``rel_tol`` of the largest entry; PSD is tested as "``cov + rel_tol * max|cov| * I``
+    is positive definite" (Sylvester's criterion, `sym3_inverse`). Unrolled on
+    floats: every fix passes here.
     """
     try:
         C = np.asarray(cov, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a {n}x{n} matrix of numbers") from exc
-    if C.size == n * n:
-        C = C.reshape(n, n)
-    if C.shape != (n, n):
-        raise InputError(f"{name} must be {n}x{n}, got shape {C.shape}")
-    rows = C.tolist()
-    flat = [x for r in rows for x in r]
-    if not math.isfinite(sum(flat)):   # a sum is finite only if every term is
+        raise InputError(f"{name} must be a 3x3 matrix of numbers") from exc
+    if C.size == 9:
+        C = C.reshape(3, 3)
+    if C.shape != (3, 3):
+        raise InputError(f"{name} must be 3x3, got shape {C.shape}")
+    (a, b, c), (d, e, f), (g, h, i) = C.tolist()
+    if not math.isfinite(a + b + c + d + e + f + g + h + i):  # finite only if every term is
         raise InputError(f"{name} must be finite")
-    scale = max(max(abs(x) for x in flat), 1e-300)
-    tol = rel_tol * scale
-    for i in range(n):
-        for j in range(i):
-            if abs(rows[i][j] - rows[j][i]) > tol:
-                raise InputError(f"{name} must be symmetric")
-    lifted = [[rows[i][j] + (tol if i == j else 0.0) for j in range(n)] for i in range(n)]
-    if n == 3:
-        ok = _sym3_inverse(lifted) is not None
-    else:
-        ok = _chol_small(lifted) is not None if n < 3 else _chol_ok(np.array(lifted))
-    if not ok:
+    tol = rel_tol * max(abs(a), abs(b), abs(c), abs(d), abs(e), abs(f), abs(g), abs(h),
+                        abs(i), 1e-300)
+    if abs(d - b) > tol or abs(g - c) > tol or abs(h - f) > tol:
+        raise InputError(f"{name} must be symmetric")
+    if sym3_inverse(a + tol, 0.5 * (b + d), 0.5 * (c + g), e + tol, 0.5 * (f + h),
+                    i + tol) is None:
         raise InputError(f"{name} must be positive semi-definite")
     return C
-
-
-def _chol_ok(A: np.ndarray) -> bool:
-    try:
-        np.linalg.cholesky(A)
-    except np.linalg.LinAlgError:
-        return False
-    return True

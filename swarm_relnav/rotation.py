@@ -11,21 +11,29 @@ One convention throughout (see the package docstring):
 - A rotation vector ``rv`` (axis times angle, rad) maps to a rotation by the
   exponential map ``C = exp(skew(rv))`` (Rodrigues, Groves eq. 2.39).
 
-All functions take and return numpy arrays; they do not modify their inputs.
+The array functions take and return numpy arrays and do not modify their inputs.
+The ``*_tuple`` functions are the same equations on plain floats, for the
+per-sample loops (`swarm_relnav.ins`, `swarm_relnav.ekf`); the array versions
+call them, so each equation exists once.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 __all__ = [
     "skew",
     "quat_mul",
+    "quat_mul_tuple",
     "quat_conj",
     "quat_normalize",
     "quat_to_dcm",
+    "quat_to_dcm_tuple",
     "dcm_to_quat",
     "rotvec_to_quat",
+    "rotvec_to_quat_tuple",
     "quat_to_rotvec",
     "rotvec_to_dcm",
     "dcm_to_rotvec",
@@ -39,7 +47,9 @@ __all__ = [
     "orthonormalize",
 ]
 
+#: Rotation angle below which `rotvec_to_quat_tuple` uses its Taylor series, rad.
 _SMALL_ANGLE_RAD = 1e-4
+_SMALL_ANGLE2_RAD2 = 1e-8      # its square, as the series test compares squared angles
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -53,18 +63,25 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product ``p * q`` of quaternions ``[w, x, y, z]``."""
+def quat_mul_tuple(p, q) -> tuple[float, float, float, float]:
+    """Hamilton product ``p * q`` of quaternions ``[w, x, y, z]``, on floats.
+
+    The one implementation of the product: the INS and the filter call it once per
+    IMU sample, where a tuple of floats costs a fraction of a numpy array.
+    """
     pw, px, py, pz = p
     qw, qx, qy, qz = q
-    return np.array(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ]
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
     )
+
+
+def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product ``p * q`` of quaternions ``[w, x, y, z]`` (`quat_mul_tuple`), (4,)."""
+    return np.array(quat_mul_tuple(p, q))
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -82,16 +99,23 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
     return -q if q[0] < 0.0 else q
 
 
-def quat_to_dcm(q: np.ndarray) -> np.ndarray:
-    """DCM ``C_ab`` of the unit quaternion ``q_ab`` (Groves eq. 2.34)."""
+def quat_to_dcm_tuple(q) -> tuple[float, ...]:
+    """The DCM ``C_ab`` of the unit quaternion ``q_ab`` (Groves eq. 2.34), 9 floats row-major.
+
+    The one implementation of the conversion (the filter's per-sample transition
+    matrix needs its nine entries as floats).
+    """
     w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
+    return (
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
     )
+
+
+def quat_to_dcm(q: np.ndarray) -> np.ndarray:
+    """DCM ``C_ab`` (3, 3) of the unit quaternion ``q_ab`` (`quat_to_dcm_tuple`)."""
+    return np.array(quat_to_dcm_tuple(q)).reshape(3, 3)
 
 
 def dcm_to_quat(C: np.ndarray) -> np.ndarray:
@@ -119,15 +143,28 @@ def dcm_to_quat(C: np.ndarray) -> np.ndarray:
     return quat_normalize(np.array(q))
 
 
+def rotvec_to_quat_tuple(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """Quaternion of the rotation vector ``(x, y, z)`` (rad), exact (Groves eq. 2.40), on floats.
+
+    Below `_SMALL_ANGLE_RAD` the Taylor series of ``cos(a/2)`` and ``sin(a/2)/a``
+    (error ``O(a^6)``) replaces the division by the angle. The one implementation:
+    the INS calls it twice per IMU sample.
+    """
+    a2 = x * x + y * y + z * z
+    if a2 < _SMALL_ANGLE2_RAD2:
+        c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
+        s = 0.5 - a2 / 48.0
+    else:
+        a = math.sqrt(a2)
+        c = math.cos(0.5 * a)
+        s = math.sin(0.5 * a) / a
+    return (c, s * x, s * y, s * z)
+
+
 def rotvec_to_quat(rv: np.ndarray) -> np.ndarray:
-    """Quaternion of the rotation vector ``rv`` (rad), exact (Groves eq. 2.40)."""
-    rv = np.asarray(rv, dtype=float)
-    a = np.sqrt(rv @ rv)
-    if a < _SMALL_ANGLE_RAD:
-        # Taylor series of cos(a/2) and sin(a/2)/a, error O(a^6).
-        a2 = a * a
-        return np.concatenate(([1.0 - a2 / 8.0 + a2 * a2 / 384.0], rv * (0.5 - a2 / 48.0)))
-    return np.concatenate(([np.cos(0.5 * a)], rv * (np.sin(0.5 * a) / a)))
+    """Quaternion (4,) of the rotation vector ``rv`` (3,), rad (`rotvec_to_quat_tuple`)."""
+    x, y, z = np.asarray(rv, dtype=float).tolist()
+    return np.array(rotvec_to_quat_tuple(x, y, z))
 
 
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:

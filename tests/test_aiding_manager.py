@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm_relnav.aiding import AidingConfig, AidingManager
+from swarm_relnav.aiding import AidingConfig, AidingManager, ResetConfig, ResetOnRejection
 from swarm_relnav.bus.liveliness import AliveEvent
 from swarm_relnav.bus.subscription import Received, SeqTracker
 from swarm_relnav.earth import Origin
@@ -389,12 +389,60 @@ def test_rotating_sender_ids_keep_the_sender_table_bounded_and_token_holders_sta
     assert m.resets == 0 and m.mode == "radio"
 
 
-def test_manager_rejects_a_suspect_hold_shorter_than_the_filter_reset_time():
+def test_manager_rejects_a_suspect_hold_shorter_than_the_reset_time():
     fl = Flight(duration_s=0.1)
     with pytest.raises(ConfigError, match="suspect_hold_s"):
         AidingManager(fl.ekf, AidingConfig(suspect_hold_s=0.5))
+    with pytest.raises(ConfigError, match="suspect_hold_s"):
+        AidingManager(fl.ekf, AidingConfig(suspect_hold_s=2.0), reset=ResetConfig(after_s=3.0))
+    AidingManager(fl.ekf, AidingConfig(suspect_hold_s=0.5), reset=ResetConfig(after_s=0.5))
+    with pytest.raises(ConfigError, match="min_rejects"):
+        ResetConfig(min_rejects=0)
     with pytest.raises(InputError, match="event"):
         fl.mgr.on_alive(AliveEvent("maybe", "ugv", "ugv1", "k", 0.0))
+
+
+# ------------------------------------------------------------------ reset policy
+
+
+def _offset_source_run(seconds, allow_reset=True, config=None):
+    """10 Hz fixes of one source on the circle, 30 m off from 4 s on, via ResetOnRejection."""
+    fl = Flight(duration_s=seconds)
+    src = ResetOnRejection(fl.ekf, config)
+    results = []
+    for k in range(fl.t.size):
+        tk = float(fl.t[k])
+        fl.ekf.propagate(tk, fl.w[k], fl.f[k])
+        if (k + 1) % 20 == 0:
+            offset = np.array([30.0, 0.0, 0.0]) if tk > 4.0 else np.zeros(3)
+            z = TRAJ.p_n(tk) + fl.rng.normal(0.0, 0.1, 3) + offset
+            results.append((tk, src.fuse(tk, z, np.eye(3) * 0.01, allow_reset=allow_reset)))
+    return fl, results
+
+
+def test_a_persistent_offset_is_gated_then_resets_once_after_the_reset_time():
+    fl, results = _offset_source_run(8.0)
+    before = [r for t, r in results if t <= 4.0]
+    after = [(t, r) for t, r in results if t > 4.0]
+    assert all(r.accepted for r in before)
+    assert not after[0][1].accepted and after[0][1].test_ratio > 1.0
+    resets = [t for t, r in after if r.reset]
+    # The first rejection is at 4.1 s; 1 s of rejections (and >= 3 of them) reset at 5.1 s.
+    assert resets == [pytest.approx(5.1)]
+    assert fl.ekf.reset_count == 1
+    # Following the source after the reset: the estimate sits on the shifted fixes.
+    assert np.linalg.norm(fl.ekf.p_n - TRAJ.p_n(fl.ekf.t) - [30.0, 0, 0]) < 1.0
+    # A longer reset time moves the reset with it.
+    fl, results = _offset_source_run(8.0, config=ResetConfig(after_s=2.0))
+    assert [t for t, r in results if r.reset] == [pytest.approx(6.1)]
+
+
+def test_no_reset_when_the_caller_does_not_allow_it():
+    fl, results = _offset_source_run(6.0, allow_reset=False)
+    assert not any(r.reset for _, r in results) and fl.ekf.reset_count == 0
+    assert not any(r.accepted for t, r in results if t > 4.0)
+    # It coasted (drift of a few metres at most) instead of jumping onto the 30 m offset.
+    assert np.linalg.norm(fl.ekf.p_n - TRAJ.p_n(fl.ekf.t)) < 10.0
 
 
 def test_sequence_numbers_count_per_key_not_per_sender():

@@ -8,18 +8,21 @@ from swarm_relnav.earth import Origin
 from swarm_relnav.ekf import (
     BA_ID,
     BG_ID,
+    CORE_LAYOUT,
     N_STATES,
     P_ID,
     PHI_ID,
     V_ID,
     EkfConfig,
     InsEkf,
+    NominalState,
+    StateLayout,
     error_state_F,
 )
 from swarm_relnav.errors import InputError
-from swarm_relnav.imu import ImuSpec, measured_imu
+from swarm_relnav.imu import ImuErrorModel, ImuSpec, ideal_imu_batch, measured_imu
 from swarm_relnav.ins import gravity_tuples, strapdown_step
-from swarm_relnav.kalman import van_loan
+from swarm_relnav.kalman import correct, correct_blocks, van_loan
 from swarm_relnav.rotation import dcm_to_quat, quat_mul, quat_to_dcm, rotvec_to_quat
 from swarm_relnav.sim.trajectory import CircleClimb, Stationary, log_so3, paper_flight
 
@@ -38,46 +41,46 @@ def _start(ekf, traj, t=0.0, **stds):
 
 
 # ----------------------------------------------------------- linearisation
-def _propagate_true(nom, ba, bg, w, f, T):
-    wc = tuple(w[i] - bg[i] for i in range(3))
-    fc = tuple(f[i] - ba[i] for i in range(3))
+NAV_ID = slice(P_ID.start, PHI_ID.stop)   # position, velocity, attitude: the kinematic errors
+
+
+def _propagate_true(nom, w, f, T):
     w_ie = tuple(ORIGIN.earth_rate_n().tolist())
     grav = gravity_tuples(ORIGIN.gravity_model())
-    out, f_n = strapdown_step(nom, wc, fc, wc, fc, T, w_ie, grav)
-    return np.array(out), np.array(f_n)
+    return strapdown_step(nom, w, f, w, f, T, w_ie, grav)
 
 
 def _error(a, b):
-    """True-minus-estimated error of flat nominal states a (true) and b (estimated)."""
-    dphi = log_so3(quat_to_dcm(a[6:10]) @ quat_to_dcm(b[6:10]).T)
-    return np.concatenate((a[0:3] - b[0:3], a[3:6] - b[3:6], dphi))
+    """True-minus-estimated kinematic error (dp, dv, phi) of nominal states a (true), b."""
+    dphi = log_so3(quat_to_dcm(a.q_nb) @ quat_to_dcm(b.q_nb).T)
+    return np.concatenate((np.subtract(a.p_n, b.p_n), np.subtract(a.v_n, b.v_n), dphi))
 
 
 def test_F_matches_finite_differences_of_the_nonlinear_propagation():
     q = dcm_to_quat(quat_to_dcm(rotvec_to_quat([0.2, -0.3, 1.1])))
-    nom = (5.0, -3.0, -10.0, 4.0, -2.0, 0.5) + tuple(q)
-    ba, bg = (0.01, -0.02, 0.03), (1e-3, -2e-3, 5e-4)
+    nom = NominalState((5.0, -3.0, -10.0), (4.0, -2.0, 0.5), tuple(q.tolist()),
+                       (0.01, -0.02, 0.03), (1e-3, -2e-3, 5e-4))
     w, f = (0.3, -0.2, 0.5), (1.0, -0.5, -9.6)
     T = 1e-3
-    est, f_n = _propagate_true(nom, ba, bg, w, f, T)
-    F = error_state_F(quat_to_dcm(np.array(nom[6:10])), f_n, ORIGIN.earth_rate_n(),
+    est, f_n = _propagate_true(nom, w, f, T)
+    F = error_state_F(quat_to_dcm(nom.q_nb), np.array(f_n), ORIGIN.earth_rate_n(),
                       ORIGIN.gravity_model().G_nn)
     for j in range(N_STATES):
+        step = 1e-3 if j < BA_ID.start else 1e-4
         cols = []
         for sgn in (1.0, -1.0):
-            eps = sgn * (1e-3 if j < 9 else 1e-4)
             dx = np.zeros(N_STATES)
-            dx[j] = eps
-            p = np.array(nom[0:3]) + dx[P_ID]
-            v = np.array(nom[3:6]) + dx[V_ID]
-            qt = quat_mul(rotvec_to_quat(dx[PHI_ID]), np.array(nom[6:10]))
-            bat = tuple(np.array(ba) + dx[BA_ID])
-            bgt = tuple(np.array(bg) + dx[BG_ID])
-            true, _ = _propagate_true(tuple(p) + tuple(v) + tuple(qt), bat, bgt, w, f, T)
-            e1 = _error(true, est)
-            cols.append((e1 - dx[:9]) / T)
-        fd = (cols[0] - cols[1]) / (2.0 * (1e-3 if j < 9 else 1e-4))
-        np.testing.assert_allclose(fd, F[:9, j], atol=2e-2 * max(1.0, np.abs(F[:9, j]).max()),
+            dx[j] = sgn * step
+            # The true state is the estimate corrected by the error dx (errors are true - est).
+            true = NominalState(
+                tuple(np.add(nom.p_n, dx[P_ID])), tuple(np.add(nom.v_n, dx[V_ID])),
+                tuple(quat_mul(rotvec_to_quat(dx[PHI_ID]), nom.q_nb)),
+                tuple(np.add(nom.ba_b, dx[BA_ID])), tuple(np.add(nom.bg_b, dx[BG_ID])))
+            true_next, _ = _propagate_true(true, w, f, T)
+            cols.append((_error(true_next, est) - dx[NAV_ID]) / T)
+        fd = (cols[0] - cols[1]) / (2.0 * step)
+        np.testing.assert_allclose(fd, F[NAV_ID, j],
+                                   atol=2e-2 * max(1.0, np.abs(F[NAV_ID, j]).max()),
                                    err_msg=f"column {j}")
 
 
@@ -112,7 +115,7 @@ def test_covariance_propagation_matches_van_loan():
     for k in range(1, 201):
         ekf.propagate(k / 200.0, ORIGIN.earth_rate_n(), f_b)
     F = error_state_F(np.eye(3), -g, ORIGIN.earth_rate_n(), ORIGIN.gravity_model().G_nn)
-    Qc = np.diag(ekf._qc)
+    Qc = np.diag(ekf.process_noise_density)
     Phi, Qd = van_loan(F, Qc, 1.0)
     P_exact = Phi @ P0 @ Phi.T + Qd
     d = np.sqrt(np.diag(P_exact))
@@ -243,45 +246,72 @@ def test_bad_imu_samples_are_errors_and_change_nothing():
         InsEkf(ImuSpec.adis16488(), ORIGIN).propagate(0.0, [0, 0, 0], [0, 0, 0])
 
 
-def test_outlier_is_gated_and_a_persistent_offset_resets_once():
-    traj = CircleClimb()
-    ekf = _ekf()
-    _start(ekf, traj)
-    rng = np.random.default_rng(1)
-    samples = list(measured_imu(traj, ORIGIN, ekf.imu, 0.0, 8.0, rng))
-    results = []
-    for k, s in enumerate(samples):
-        ekf.propagate(s.t, s.w_ib_b, s.f_b)
-        if k % 20 == 0 and k > 0:  # 10 Hz fixes
-            offset = np.array([30.0, 0.0, 0.0]) if s.t > 4.0 else np.zeros(3)
-            r = ekf.fuse_position(s.t, traj.p_n(s.t) + offset, np.eye(3) * 0.01)
-            results.append((s.t, r))
-    before = [r for t, r in results if t <= 4.0]
-    after = [(t, r) for t, r in results if t > 4.0]
-    assert all(r.accepted for r in before)
-    assert not after[0][1].accepted and after[0][1].test_ratio > 1.0
-    resets = [t for t, r in after if r.reset]
-    assert len(resets) == 1 and 5.0 <= resets[0] <= 5.3
-    assert ekf.reset_count == 1
-    # Following the source after the reset: the estimate sits on the shifted fixes.
-    t_end = samples[-1].t
-    assert np.linalg.norm(ekf.p_n - traj.p_n(t_end) - [30.0, 0, 0]) < 1.0
-
-
-def test_no_reset_when_the_caller_does_not_allow_it():
+def test_the_filter_alone_gates_a_persistent_offset_and_never_resets():
+    # Whether to reset is the aiding layer's decision (swarm_relnav.aiding.reset).
     traj = CircleClimb()
     ekf = _ekf()
     _start(ekf, traj)
     samples = list(measured_imu(traj, ORIGIN, ekf.imu, 0.0, 4.0, np.random.default_rng(2)))
+    n_fixes = 0
     for k, s in enumerate(samples):
         ekf.propagate(s.t, s.w_ib_b, s.f_b)
         if k % 20 == 0 and k > 0:
-            r = ekf.fuse_position(s.t, traj.p_n(s.t) + [30.0, 0, 0], np.eye(3) * 0.01,
-                                  allow_reset=False)
-            assert not r.accepted
-    assert ekf.reset_count == 0
+            r = ekf.fuse_position(s.t, traj.p_n(s.t) + [30.0, 0, 0], np.eye(3) * 0.01)
+            n_fixes += 1
+            assert not r.accepted and r.reason == "gate" and not r.reset
+    assert ekf.reset_count == 0 and ekf.fused_count == 0 and ekf.rejected_count == n_fixes
     # It coasted (a few metres of drift) instead of jumping onto the 30 m offset.
     assert np.linalg.norm(ekf.p_n - traj.p_n(4.0)) < 10.0
+
+
+def test_reset_position_sets_the_fix_and_widens_the_velocity_and_is_replayed():
+    traj = CircleClimb()
+    ekf = _ekf()
+    _start(ekf, traj)
+    _fly(ekf, traj, 2.0, {})
+    z = traj.p_n(1.8) + [30.0, 0.0, 0.0]
+    R = np.diag([0.01, 0.02, 0.03])
+    assert ekf.reset_position(1.8, z, R, vel_std_m_s=2.0)      # 0.2 s in the past
+    assert ekf.reset_count == 1
+    P = ekf.P
+    # 0.2 s of propagation after the reset: the position sits on the fix plus v dt.
+    assert np.linalg.norm(ekf.p_n - traj.p_n(2.0) - [30.0, 0, 0]) < 0.1
+    assert np.all(np.diag(P)[V_ID] >= 4.0) and np.all(np.diag(P)[P_ID] < 4.0 * 0.2**2 + 0.1)
+    assert not ekf.reset_position(0.5, z, R, vel_std_m_s=2.0)  # before the history
+    assert ekf.reset_count == 1
+    np.testing.assert_array_equal(ekf.P, P)
+
+
+def test_a_layout_with_an_extra_block_gives_the_same_core_estimate():
+    # A later state (a per-source bias, say) is one more block of the layout; uncorrelated,
+    # without dynamics and unobserved it leaves the 15 core states as they were.
+    traj = CircleClimb()
+    grown = CORE_LAYOUT.extended(("b_src", 3))
+    assert grown.size == N_STATES + 3 and grown["b_src"] == slice(15, 18)
+    assert grown["p"] == P_ID and grown["bg"] == BG_ID
+    rng = np.random.default_rng(4)
+    fixes = {k: [((k - 30) / 200, traj.p_n((k - 30) / 200) + rng.normal(0, 0.1, 3))]
+             for k in range(100, 1000, 40)}           # 0.15 s late, as from a radio
+    out = []
+    for layout, extra in ((CORE_LAYOUT, None), (grown, {"b_src": 0.5})):
+        ekf = InsEkf(ImuSpec.adis16488(), ORIGIN, layout=layout)
+        ekf.initialize(0.0, traj.p_n(0.0), traj.v_n(0.0), dcm_to_quat(traj.C_nb(0.0)),
+                       pos_std_m=0.1, vel_std_m_s=0.05, att_std_rad=0.005, extra_std=extra)
+        _fly(ekf, traj, 5.0, {}, seed=3, deliver=fixes)
+        out.append(ekf)
+    core, big = out
+    assert big.P.shape == (18, 18) and big.fused_count == core.fused_count > 20
+    np.testing.assert_allclose(big.P[:N_STATES, :N_STATES], core.P, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(big.p_n, core.p_n, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(big.q_nb, core.q_nb, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(big.P[grown["b_src"], grown["b_src"]], np.eye(3) * 0.25)
+    assert np.all(big.P[grown["b_src"], :N_STATES] == 0.0)
+    np.testing.assert_array_equal(big.block("b_src"), np.zeros(3))
+    with pytest.raises(InputError, match="b_src"):
+        InsEkf(ImuSpec.adis16488(), ORIGIN, layout=grown).initialize(
+            0.0, [0, 0, 0], [0, 0, 0], [1, 0, 0, 0])
+    with pytest.raises(InputError, match="layout"):
+        InsEkf(ImuSpec.adis16488(), ORIGIN, layout=StateLayout([("p", 3), ("v", 3)]))
 
 
 def test_zero_velocity_and_rate_updates_level_and_find_the_gyro_bias():
@@ -293,8 +323,6 @@ def test_zero_velocity_and_rate_updates_level_and_find_the_gyro_bias():
     ekf.initialize(0.0, traj.p_n(0.0), [0, 0, 0], q_err, pos_std_m=0.05, vel_std_m_s=0.05,
                    att_std_rad=[0.02, 0.02, 0.05])
     rng = np.random.default_rng(3)
-    from swarm_relnav.imu import ImuErrorModel, ideal_imu_batch
-
     t = np.arange(1, 30 * 200 + 1) / 200.0
     w, f = ideal_imu_batch(traj, ORIGIN, t)
     model = ImuErrorModel(spec, rng)
@@ -309,6 +337,9 @@ def test_zero_velocity_and_rate_updates_level_and_find_the_gyro_bias():
     np.testing.assert_allclose(ekf.gyro_bias_rad_s, model.gyro_bias_rad_s, atol=2e-4)
     assert np.linalg.norm(ekf.v_n) < 0.01
     assert ekf.pos_std_m.max() < 0.1
+
+
+PHI_H_ID = slice(PHI_ID.start, PHI_ID.start + 2)   # horizontal attitude errors (north, east)
 
 
 @pytest.mark.parametrize("second_order", [False, True])
@@ -327,7 +358,7 @@ def test_levelling_keeps_the_down_axis_bias_variance_above_the_curvature_term(se
             ekf.fuse_stationary(smp.t)
     P = ekf.P
     g = np.linalg.norm(ORIGIN.gravity_model().g0_n)
-    P_hh = P[PHI_ID, PHI_ID][:2, :2]
+    P_hh = P[PHI_H_ID, PHI_H_ID]
     floor = 0.5 * g * g * np.trace(P_hh @ P_hh) + 0.25 * g * g * np.trace(P_hh) ** 2
     down_b = ekf.C_nb[2]
     var = down_b @ P[BA_ID, BA_ID] @ down_b
@@ -355,8 +386,6 @@ def test_check_position_tests_without_changing_the_state():
 
 
 def test_block_update_equals_the_generic_joseph_update():
-    from swarm_relnav.kalman import correct, correct_blocks
-
     rng = np.random.default_rng(8)
     A = rng.normal(size=(N_STATES, N_STATES))
     P = A @ A.T + np.eye(N_STATES)

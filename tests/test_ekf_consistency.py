@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from swarm_relnav.aiding import ResetOnRejection
 from swarm_relnav.earth import Origin
 from swarm_relnav.ekf import BA_ID, EkfConfig, InsEkf
 from swarm_relnav.imu import ImuErrorModel, ImuSpec, ideal_imu_batch
@@ -27,22 +28,20 @@ def _imu(traj, t1, seed):
     return t, wm, fm
 
 
-def _run(traj, t1, seed, fix_every_s=5.0, align_until_s=0.0, no_fix=(np.inf, np.inf),
-         init_err=True):
+def _run(traj, t1, seed, fix_every_s=5.0, align_until_s=0.0, no_fix=(np.inf, np.inf)):
     """Filter and free-inertial solution on one seeded IMU record; per-epoch errors."""
     rng = np.random.default_rng(1000 + seed)
     t, wm, fm = _imu(traj, t1, seed)
     pos_std, vel_std, att_std = 0.1, 0.05, 0.005
-    p0, v0, q0 = traj.p_n(0.0), traj.v_n(0.0), dcm_to_quat(traj.C_nb(0.0))
-    if init_err:
-        p0 = p0 + rng.normal(0, pos_std, 3)
-        v0 = v0 + rng.normal(0, vel_std, 3)
-        q0 = quat_mul(rotvec_to_quat(rng.normal(0, att_std, 3)), q0)
+    p0 = traj.p_n(0.0) + rng.normal(0, pos_std, 3)
+    v0 = traj.v_n(0.0) + rng.normal(0, vel_std, 3)
+    q0 = quat_mul(rotvec_to_quat(rng.normal(0, att_std, 3)), dcm_to_quat(traj.C_nb(0.0)))
     ekf = InsEkf(SPEC, ORIGIN)
     ekf.initialize(0.0, p0, v0, q0, pos_std_m=pos_std, vel_std_m_s=vel_std, att_std_rad=att_std)
     ins = Strapdown(ORIGIN)
     ins.initialize(0.0, p0, v0, q0)
     fix_k = int(round(fix_every_s * SPEC.rate_hz))
+    source = ResetOnRejection(ekf)    # a long coast may end in a reset, as in the aiding layer
     epochs, fused = [], []
     for k in range(t.size):
         tk = t[k]
@@ -53,13 +52,11 @@ def _run(traj, t1, seed, fix_every_s=5.0, align_until_s=0.0, no_fix=(np.inf, np.
                 ekf.fuse_stationary(tk)
         elif (k + 1) % fix_k == 0 and not no_fix[0] <= tk < no_fix[1]:
             z = traj.p_n(tk) + rng.normal(0, FIX_SIGMA_M, 3)
-            fused.append((tk, ekf.fuse_position(tk, z, np.eye(3) * FIX_SIGMA_M**2)))
+            fused.append((tk, source.fuse(tk, z, np.eye(3) * FIX_SIGMA_M**2)))
         if (k + 1) % 100 == 0:
             e = ekf.p_n - traj.p_n(tk)
-            P = ekf.P[0:3, 0:3]
-            epochs.append((tk, np.linalg.norm(e), float(e @ np.linalg.solve(P, e))))
-    ins_err = ins.p_n - traj.p_n(t[-1])
-    return np.array(epochs), fused, ins_err, ekf
+            epochs.append((tk, np.linalg.norm(e), float(e @ np.linalg.solve(ekf.pos_cov_n, e))))
+    return np.array(epochs), fused, ins, ekf
 
 
 def test_monte_carlo_position_nees_is_consistent():
@@ -73,22 +70,30 @@ def test_monte_carlo_position_nees_is_consistent():
     assert frac >= 0.85
 
 
-def test_free_inertial_drift_is_of_the_papers_order_and_alignment_plus_fixes_bound_it():
+def test_free_inertial_drift_matches_the_filters_own_sigma_and_fixes_bound_it():
     # The paper's flight: 50 s, circles with rising height; its pure INS drifted to
-    # ~139 m position and ~54 m altitude error.
+    # ~139 m position and ~54 m altitude error. Without fixes the filter is the free-inertial
+    # solution, and its covariance (grown from the initial errors and the ADIS16488's turn-on
+    # biases and noise) predicts that drift: the final NEES over 8 seeds sums to chi^2(24).
     traj = CircleClimb(radius_m=8.0, speed_m_s=5.0, height0_m=2.0, climb_rate_m_s=0.2)
-    finals = [np.linalg.norm(_run(traj, 50.0, s, init_err=False)[2]) for s in range(8)]
-    print("free-inertial final error (m):", np.round(finals, 1))
-    assert 10.0 < np.median(finals) < 700.0
+    nees, finals = [], []
+    for seed in range(8):
+        _, fused, ins, ekf = _run(traj, 50.0, seed, no_fix=(0.0, np.inf))
+        assert not fused and np.linalg.norm(ekf.p_n - ins.p_n) < 1e-6
+        e = ins.p_n - traj.p_n(50.0)
+        nees.append(float(e @ np.linalg.solve(ekf.pos_cov_n, e)))
+        finals.append(np.linalg.norm(e))
+    print("free-inertial final error (m):", np.round(finals, 1), "NEES:", np.round(nees, 2))
+    assert chi2.ppf(0.005, 24) < sum(nees) < chi2.ppf(0.995, 24)
     # Same sensor: 30 s on the ground (zero-velocity/zero-rate updates), then 50 s of
     # flight with a position fix every 5 s.
     flight = CircleClimb(radius_m=8.0, speed_m_s=5.0, height0_m=0.2, climb_rate_m_s=0.2,
                          t_start_s=30.0, ramp_s=2.0)
     for seed in range(3):
-        epochs, fused, ins_err, _ = _run(flight, 80.0, seed, align_until_s=30.0)
+        epochs, fused, ins, _ = _run(flight, 80.0, seed, align_until_s=30.0)
         air = epochs[epochs[:, 0] > 30.0]
         rms = float(np.sqrt(np.mean(air[:, 1] ** 2)))
-        ins_m = np.linalg.norm(ins_err)
+        ins_m = np.linalg.norm(ins.p_n - flight.p_n(80.0))
         print(f"seed {seed}: aligned + fixes RMS {rms:.3f} m, INS only {ins_m:.1f} m")
         assert rms < 1.0
         assert all(r.accepted for _, r in fused)

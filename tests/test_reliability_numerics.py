@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.stats import chi2
 
-from swarm_relnav.aiding import AidingConfig, AidingManager
+from swarm_relnav.aiding import AidingConfig, AidingManager, ResetOnRejection
 from swarm_relnav.bus.liveliness import AliveEvent
 from swarm_relnav.earth import Origin
 from swarm_relnav.ekf import InsEkf
@@ -62,6 +62,7 @@ def _assert_unchanged(before, ekf):
 @pytest.mark.slow
 def test_an_hour_of_flight_keeps_p_positive_definite_q_unit_and_no_nan():
     ekf = _ekf()
+    source = ResetOnRejection(ekf)   # a run of rejected fixes would reset, as on a UAV
     err = ImuErrorModel(SPEC, np.random.default_rng(3))
     rng = np.random.default_rng(4)
     chunk_s, n_chunk = 60.0, int(60.0 * SPEC.rate_hz)
@@ -74,13 +75,13 @@ def test_an_hour_of_flight_keeps_p_positive_definite_q_unit_and_no_nan():
             tk = float(t[k])
             ekf.propagate(tk, w[k], f[k])
             if k % 100 == 99:  # a fix every 1 s
-                ekf.fuse_position(tk, TRAJ.p_n(tk) + rng.normal(0, SIGMA_M, 3),
-                                  np.eye(3) * SIGMA_M**2)
+                source.fuse(tk, TRAJ.p_n(tk) + rng.normal(0, SIGMA_M, 3),
+                            np.eye(3) * SIGMA_M**2)
         asym, dq, finite = _health(ekf)
         assert finite and asym <= 1e-9 and dq <= 1e-9, (c, asym, dq)
         worst_asym, worst_q = max(worst_asym, asym), max(worst_q, dq)
         e = ekf.p_n - TRAJ.p_n(ekf.t)
-        nees.append(float(e @ np.linalg.solve(ekf.P[0:3, 0:3], e)))
+        nees.append(float(e @ np.linalg.solve(ekf.pos_cov_n, e)))
     in95 = float(np.mean(np.array(nees) < chi2.ppf(0.95, 3)))
     eig = np.linalg.eigvalsh(ekf.P)
     print(f"1 h at 100 Hz: max |P-P^T|/max|P| {worst_asym:.1e}, max ||q|-1| {worst_q:.1e}, "

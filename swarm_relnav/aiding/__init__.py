@@ -17,17 +17,19 @@ liveliness token, not suspect (no rate violation or sequence anomaly within
 ``suspect_hold_s``), and only when no other kind is healthy.
 
 Modules: `config` (settings) → `status` (records) → `policy` (pure decisions)
+→ `reset` (`ResetOnRejection`: the reset on continuous rejection, one source)
 → `manager` (`AidingManager`, which calls the filter). See docs/aiding.md.
 """
 
 from swarm_relnav.aiding.config import DEFAULT_SOURCES, GENERIC_SOURCE, AidingConfig, SourceConfig
 from swarm_relnav.aiding.manager import DROP_REASONS, AidingManager, FixOutcome
 from swarm_relnav.aiding.policy import NONE, may_reset, select_mode, sender_fault
+from swarm_relnav.aiding.reset import ResetConfig, ResetOnRejection
 from swarm_relnav.aiding.status import SenderStatus, SourceStatus
 
 __all__ = [
     "AidingConfig", "SourceConfig", "DEFAULT_SOURCES", "GENERIC_SOURCE",
     "AidingManager", "FixOutcome", "DROP_REASONS",
-    "NONE", "may_reset", "select_mode", "sender_fault",
+    "NONE", "may_reset", "select_mode", "sender_fault", "ResetConfig", "ResetOnRejection",
     "SenderStatus", "SourceStatus",
 ]

@@ -3,9 +3,10 @@
 Every fix passes, in this order: kind listed → liveliness of its sender →
 sender table → per-sender rate limit → target → sequence sanity → sender
 Health → a nonsingular covariance → the filter. Fixes of the active kind are fused
-(`InsEkf.fuse_position`); fixes of every other kind are only tested
-(`InsEkf.check_position`) so their status stays current while on standby.
-The decisions themselves are the pure functions of `swarm_relnav.aiding.policy`.
+(`InsEkf.fuse_position`, through the kind's `ResetOnRejection`); fixes of every
+other kind are only tested (`InsEkf.check_position`) so their status stays
+current while on standby. The decisions themselves are the pure functions of
+`swarm_relnav.aiding.policy` and the reset streaks of `swarm_relnav.aiding.reset`.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 
 from swarm_relnav.aiding.config import AidingConfig
 from swarm_relnav.aiding.policy import NONE, may_reset, rejecting, select_mode, sender_fault
+from swarm_relnav.aiding.reset import ResetConfig, ResetOnRejection
 from swarm_relnav.aiding.status import SenderStatus, SourceStatus
 from swarm_relnav.ekf import FusionResult, InsEkf
 from swarm_relnav.errors import ConfigError, InputError
@@ -94,6 +96,7 @@ class AidingManager:
     own_id : this UAV's id: fixes for another target are dropped, and this UAV's own Health
         message (its radio transceiver, say) applies to the whole kind it names.
     lever_arm_b : (3,) offset of the fixed point from the IMU in body axes, m (None: at the IMU).
+    reset : `ResetConfig` of the reset on continuous rejection (one streak per kind).
 
     Attributes
     ----------
@@ -107,15 +110,17 @@ class AidingManager:
 
     def __init__(self, ekf: InsEkf, config: AidingConfig | None = None,
                  clock: Callable[[], float] | None = None, *, own_id: str | None = None,
-                 lever_arm_b=None) -> None:
+                 lever_arm_b=None, reset: ResetConfig | None = None) -> None:
         if not isinstance(ekf, InsEkf):
             raise InputError(f"ekf must be an InsEkf, got {type(ekf).__name__}")
         self.ekf = ekf
         self.config = config or AidingConfig()
-        if self.config.suspect_hold_s < ekf.config.reset_after_s:
+        self.reset_config = reset or ResetConfig()
+        if self.config.suspect_hold_s < self.reset_config.after_s:
             # A suspect mark must outlast any rejection streak that could end in a reset.
             raise ConfigError(f"AidingConfig.suspect_hold_s ({self.config.suspect_hold_s} s) "
-                              f"must be >= EkfConfig.reset_after_s ({ekf.config.reset_after_s} s)")
+                              f"must be >= ResetConfig.after_s ({self.reset_config.after_s} s)")
+        self._resetters = {k: ResetOnRejection(ekf, self.reset_config) for k in self.config.kinds}
         self._clock = clock
         self.own_id = own_id
         self.lever_arm_b = None if lever_arm_b is None else np.asarray(lever_arm_b, float)
@@ -206,8 +211,8 @@ class AidingManager:
         if fuse:
             other_ok = any(self._faults[k] == "" for k in self._faults if k != kind)
             allow = may_reset(cfg, True, alive, now < s.suspect_until_s, other_ok)
-            res = self.ekf.fuse_position(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b,
-                                         source=kind, allow_reset=allow)
+            res = self._resetters[kind].fuse(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b,
+                                             allow_reset=allow)
         else:
             res = self.ekf.check_position(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b)
         if res.reason in ("too_old", "future"):

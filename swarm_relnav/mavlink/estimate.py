@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..ekf import BG_ID, P_ID, PHI_ID, V_ID
+from ..ekf import BG_ID, N_STATES, P_ID, PHI_ID, V_ID
 from ..errors import InputError
 from ..rotation import quat_normalize, quat_to_dcm, skew
 
@@ -134,7 +134,8 @@ class NavEstimate:
     @classmethod
     def from_ekf(cls, ekf, t_s: float | None = None, w_ib_b=None, aiding: str = "none",
                  since_fix_s: float = math.inf, reset_counter: int | None = None) -> NavEstimate:
-        """Snapshot an `InsEkf` (``p_n, v_n, q_nb, P`` 15x15, ``reset_count``).
+        """Snapshot an `InsEkf` (``p_n, v_n, q_nb``, ``P`` with the 15 core states first,
+        ``reset_count``).
 
         The covariance blocks are taken by the EKF's named error-state slices
         (P_ID, V_ID, PHI_ID, BG_ID; PHI_ID is the attitude error resolved in n,
@@ -143,8 +144,9 @@ class NavEstimate:
         gyro bias estimate; ``reset_counter`` to ``ekf.reset_count``.
         """
         P = np.asarray(ekf.P, dtype=float)
-        if P.shape != (15, 15):
-            raise InputError(f"ekf.P must be (15, 15), got {P.shape}")
+        if P.ndim != 2 or P.shape[0] != P.shape[1] or P.shape[0] < N_STATES:
+            raise InputError(f"ekf.P must be square with at least {N_STATES} states, "
+                             f"got {P.shape}")
         if w_ib_b is None:
             if ekf.last_imu is None:
                 raise InputError("w_ib_b not given and the EKF has no IMU sample yet")
