@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import partial
 from typing import NamedTuple
 
 import numpy as np
@@ -36,8 +35,8 @@ from .errors import InputError
 from .rotation import quat_mul_tuple, rotvec_to_quat_tuple
 
 __all__ = [
-    "NominalState", "InsState", "Strapdown", "strapdown_step", "gravity_tuples", "vec3",
-    "check_imu_sample", "unit_quaternion",
+    "NominalState", "InsState", "NavigationOutputs", "Strapdown", "strapdown_step",
+    "gravity_tuples", "vec3", "check_imu_sample", "unit_quaternion",
 ]
 
 class NominalState(NamedTuple):
@@ -71,9 +70,9 @@ class InsState:
     q_nb: np.ndarray
 
 
-# All six fields, positionally, without the keyword handling of NominalState(...): the
-# mechanisation builds one per IMU sample.
-_new_nominal = partial(tuple.__new__, NominalState)
+# Builds a NominalState from all six fields in order without the keyword handling of
+# NominalState(...): the mechanisation makes one per IMU sample.
+_tuple_new = tuple.__new__
 
 
 def vec3(x, name: str) -> tuple[float, float, float]:
@@ -131,11 +130,12 @@ def strapdown_step(
     the new `NominalState`, and the specific force in n at mid-interval (m/s^2),
     which the error-state propagation needs.
     """
-    px, py, pz = nom.p_n
-    vx, vy, vz = nom.v_n
-    qw, qx, qy, qz = q_nb = nom.q_nb
-    gbx, gby, gbz = nom.bg_b
-    abx, aby, abz = nom.ba_b
+    p_n, v_n, q_nb, ba_b, bg_b, aux = nom
+    px, py, pz = p_n
+    vx, vy, vz = v_n
+    qw, qx, qy, qz = q_nb
+    abx, aby, abz = ba_b
+    gbx, gby, gbz = bg_b
     ax, ay, az = w0[0] - gbx, w0[1] - gby, w0[2] - gbz
     bx, by, bz = w1[0] - gbx, w1[1] - gby, w1[2] - gbz
     cx, cy, cz = f0[0] - abx, f0[1] - aby, f0[2] - abz
@@ -191,11 +191,11 @@ def strapdown_step(
     q1 = quat_mul_tuple(q_ie, quat_mul_tuple(q_nb, r))
     n = 1.0 / math.sqrt(q1[0] * q1[0] + q1[1] * q1[1] + q1[2] * q1[2] + q1[3] * q1[3])
     inv_T = 1.0 / T
-    return _new_nominal((
+    return _tuple_new(NominalState, (
         (px + (vx + nvx) * hT, py + (vy + nvy) * hT, pz + (vz + nvz) * hT),
         (nvx, nvy, nvz),
         (q1[0] * n, q1[1] * n, q1[2] * n, q1[3] * n),
-        nom.ba_b, nom.bg_b, nom.aux,
+        ba_b, bg_b, aux,
     )), (dnx * inv_T, dny * inv_T, dnz * inv_T)
 
 
@@ -215,7 +215,29 @@ def unit_quaternion(q_nb, name: str = "q_nb") -> tuple[float, float, float, floa
     return tuple((q / np.linalg.norm(q)).tolist())
 
 
-class Strapdown:
+class NavigationOutputs:
+    """``p_n``, ``v_n``, ``q_nb`` as arrays, from the ``nominal`` record of the class using it."""
+
+    __slots__ = ()
+    nominal: NominalState
+
+    @property
+    def p_n(self) -> np.ndarray:
+        """Position in n, m."""
+        return np.array(self.nominal.p_n)
+
+    @property
+    def v_n(self) -> np.ndarray:
+        """Velocity in n, m/s."""
+        return np.array(self.nominal.v_n)
+
+    @property
+    def q_nb(self) -> np.ndarray:
+        """Attitude quaternion ``[w, x, y, z]`` (body to n)."""
+        return np.array(self.nominal.q_nb)
+
+
+class Strapdown(NavigationOutputs):
     """Free-inertial navigation (no aiding): the "INS only" solution.
 
     Parameters
@@ -264,21 +286,13 @@ class Strapdown:
 
     @property
     def state(self) -> InsState:
-        nom = self._nom
-        return InsState(self._t, np.array(nom.p_n), np.array(nom.v_n), np.array(nom.q_nb))
+        return InsState(self._t, self.p_n, self.v_n, self.q_nb)
 
     @property
     def t(self) -> float:
         return self._t
 
     @property
-    def p_n(self) -> np.ndarray:
-        return np.array(self._nom.p_n)
-
-    @property
-    def v_n(self) -> np.ndarray:
-        return np.array(self._nom.v_n)
-
-    @property
-    def q_nb(self) -> np.ndarray:
-        return np.array(self._nom.q_nb)
+    def nominal(self) -> NominalState:
+        """The current solution (immutable); its biases are the ones `set_bias` removes."""
+        return self._nom

@@ -24,6 +24,7 @@ from ..earth import Origin
 from ..errors import InputError
 from ..imu import ImuSpec
 from ..ins import (
+    NavigationOutputs,
     NominalState,
     check_imu_sample,
     gravity_tuples,
@@ -81,7 +82,7 @@ def _std3(name: str, s) -> np.ndarray:
     return a
 
 
-class InsEkf:
+class InsEkf(NavigationOutputs):
     """Strapdown INS with an error-state EKF (DESIGN.md section 5.5).
 
     Parameters
@@ -370,11 +371,16 @@ class InsEkf:
         ok = nis <= self._gate3
         return FusionResult(ok, nis, y, S, nis / self._gate3, "ok" if ok else "gate")
 
+    @staticmethod
+    def _predicted_position(nom: NominalState, dt: float) -> np.ndarray:
+        """The IMU's position ``dt`` (s) after the nominal state ``nom``, m in n."""
+        (px, py, pz), (vx, vy, vz) = nom.p_n, nom.v_n
+        return np.array((px + dt * vx, py + dt * vy, pz + dt * vz))
+
     def _position_model(self, nom: NominalState, dt: float, lever
                         ) -> tuple[np.ndarray, np.ndarray]:
         """``(H, h(x))`` of a position fix ``dt`` after the nominal state ``nom``."""
-        (px, py, pz), (vx, vy, vz) = nom.p_n, nom.v_n
-        h = np.array((px + dt * vx, py + dt * vy, pz + dt * vz))
+        h = self._predicted_position(nom, dt)
         H = self._H_pos
         if dt != 0.0 or lever is not None:
             H = H.copy()
@@ -454,8 +460,7 @@ class InsEkf:
         dt = fix.t - self._t
         nom = self._nom
         if fix.lever_arm_b is None:
-            (px, py, pz), (vx, vy, vz) = nom.p_n, nom.v_n
-            h = np.array((px + dt * vx, py + dt * vy, pz + dt * vz))
+            h = self._predicted_position(nom, dt)
             blocks = [(P_ID, 1.0), (V_ID, dt)] if dt != 0.0 else [(P_ID, 1.0)]
             corr = correct_blocks(self._P, fix.p_n - h, blocks, fix.cov_n, self._gate3)
         else:
@@ -542,23 +547,8 @@ class InsEkf:
 
     @property
     def nominal(self) -> NominalState:
-        """The current nominal state (immutable)."""
+        """The current nominal state (immutable); ``p_n``, ``v_n``, ``q_nb`` give it as arrays."""
         return self._nom
-
-    @property
-    def p_n(self) -> np.ndarray:
-        """Position in n, m."""
-        return np.array(self._nom.p_n)
-
-    @property
-    def v_n(self) -> np.ndarray:
-        """Velocity in n, m/s."""
-        return np.array(self._nom.v_n)
-
-    @property
-    def q_nb(self) -> np.ndarray:
-        """Attitude quaternion ``[w, x, y, z]`` (body to n)."""
-        return np.array(self._nom.q_nb)
 
     @property
     def C_nb(self) -> np.ndarray:

@@ -63,15 +63,6 @@ class StateLayout:
         except KeyError:
             raise InputError(f"StateLayout has no block {name!r} (has {self.names})") from None
 
-    def __contains__(self, name: object) -> bool:
-        return name in self._blocks
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, StateLayout) and self._blocks == other._blocks
-
-    def __hash__(self) -> int:
-        return hash(tuple(self._blocks.items()))
-
     def __repr__(self) -> str:
         inner = ", ".join(f"({n!r}, {s.stop - s.start})" for n, s in self._blocks.items())
         return f"StateLayout([{inner}])"
@@ -80,10 +71,6 @@ class StateLayout:
         """This layout with ``blocks`` ``(name, size)`` appended after its own."""
         own = [(n, s.stop - s.start) for n, s in self._blocks.items()]
         return StateLayout(own + list(blocks))
-
-    def after(self, n: int) -> tuple[str, ...]:
-        """Names of the blocks that start at or after index ``n``."""
-        return tuple(k for k, s in self._blocks.items() if s.start >= n)
 
 
 #: The 15 core states of the INS error model, the start of every filter's layout.
