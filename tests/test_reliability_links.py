@@ -99,7 +99,7 @@ def _run(seed, t_end_s=30.0):
             mgr.update(tk)
         if k % 50 == 49:
             e = ekf.p_n - TRAJ.p_n(tk)
-            nees.append(float(e @ np.linalg.solve(ekf.P[0:3, 0:3], e)))
+            nees.append(float(e @ np.linalg.solve(ekf.pos_cov_n, e)))
     return np.array(nees), log, mgr, ekf
 
 
