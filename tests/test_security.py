@@ -1,35 +1,345 @@
-"""Secure Zenoh configs of configs/zenoh/: user/password + ACL, TLS, mTLS + ACL by certificate.
+"""The generated access control at work: a router as its own process, sessions as identities.
 
-The router runs as its own process (``python -m agents router``) from a scratch
-directory holding the throw-away credentials and certificates these tests make.
+The router (``python -m agents router``, and ``zenohd`` where it is installed)
+runs the configuration `swarm-relnav acl swarm_large --out DIR` wrote, from a
+scratch directory holding the throw-away passwords, CA and certificates these
+tests make. A message "cannot be delivered" when a legitimate message of the
+same type and priority, put by the same session on a sibling key *after* it,
+arrives while it never does: one session's puts reach the router in order
+(the sibling's priority is never above the forbidden one's), so the router has
+judged the forbidden one first.
 """
 
 from __future__ import annotations
 
 import datetime
 import ipaddress
+import itertools
 import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from swarm_relnav.bus import BusError, RelnavBus, state_key, zenoh_config
+from agents.acl import OBSERVER
+from agents.cli import main as cli_main
+from agents.scenario import load_scenario
+from swarm_relnav.bus import (
+    BusError,
+    Received,
+    RelnavBus,
+    Subscription,
+    key_of,
+    swarm_keyexpr,
+    zenoh_config,
+)
+from swarm_relnav.radio import LeapfrogSchedule, anchor_set_id
+from swarm_relnav.wire import Health, NavState, RelativeFix, Scan
 from tests.conftest import free_tcp_port
-from tests.test_bus_processes import Proc
-from tests.test_wire import make_fix, make_state
 
 pytestmark = pytest.mark.processes
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "zenoh"
-USERS = {"router": "router-pw", "ugv1": "ugv1-pw", "uav1": "uav1-pw", "radio1": "radio1-pw"}
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs" / "zenoh"
+WAIT_S = 10.0
+_seq = itertools.count()
+_marker = itertools.count(1)
 
 
+# ---------------------------------------------------------------------------- messages
+def fix(src: str, kind: str = "laser", target: str = "uav1") -> RelativeFix:
+    """A valid fix whose ``t`` marks it uniquely."""
+    return RelativeFix(src=src, seq=next(_seq), t=float(next(_marker)), kind=kind, target=target,
+                       p_n=np.array([8.0, 0.1, -5.0]), cov_n=np.diag([0.01, 0.02, 0.03]),
+                       rel_g=np.array([8.0, 0.1, -4.5]), obs_p_n=np.zeros(3), n_rays=12,
+                       n_scans=2, quality=0.8)
+
+
+def state(src: str, role: str) -> NavState:
+    return NavState(src=src, seq=next(_seq), t=float(next(_marker)), role=role,
+                    p_n=[1.0, 2.0, -3.0], v_n=[0.0, 0.0, 0.0], q_nb=[1.0, 0.0, 0.0, 0.0],
+                    pos_std_m=[0.2, 0.2, 0.4], aiding="none")
+
+
+def health(src: str) -> Health:
+    return Health(src=src, seq=next(_seq), t=float(next(_marker)), subsystems={"imu": "ok"})
+
+
+def scan(src: str) -> Scan:
+    return Scan(src=src, seq=next(_seq), t=float(next(_marker)),
+                ranges_mm=np.arange(1080, dtype="<u2").tobytes(), theta1_rad=-0.785398,
+                dtheta_rad=0.004363, phi_s_rad=0.0)
+
+
+class Seen:
+    """Every sample a subscription delivered, kept; waits with a deadline."""
+
+    def __init__(self, sub: Subscription) -> None:
+        self.sub = sub
+        self.all: list[Received] = []
+
+    def wait(self, predicate: Callable[[Received], bool], what: str,
+             timeout_s: float = WAIT_S) -> Received:
+        for r in self.all:
+            if predicate(r):
+                return r
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            r = self.sub.get(timeout=left)
+            if r is not None:
+                self.all.append(r)
+                if predicate(r):
+                    return r
+        raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+    def keys(self) -> set[str]:
+        return {r.key for r in self.all}
+
+
+def arrives(msg) -> Callable[[Received], bool]:
+    key = key_of(msg)
+    return lambda r: r.key == key and r.msg is not None and r.msg.t == msg.t
+
+
+def until_delivered(bus: RelnavBus, make: Callable[[], object], *seen: Seen) -> None:
+    """Publish fresh messages until one arrives at every ``seen``: the routes are up."""
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        msg = make()
+        bus.publish(msg)
+        try:
+            for s in seen:
+                s.wait(arrives(msg), f"{key_of(msg)} at t={msg.t}", timeout_s=0.1)
+            return
+        except AssertionError:
+            if time.monotonic() > deadline:
+                raise
+
+
+def cannot_deliver(bus: RelnavBus, forbidden, sibling, seen: Seen) -> None:
+    """``forbidden`` never arrives at ``seen`` although ``sibling``, put after it, does."""
+    bus.publish(forbidden)
+    bus.publish(sibling)
+    seen.wait(arrives(sibling), f"{key_of(sibling)} after {key_of(forbidden)}")
+    assert not any(r.key == key_of(forbidden) for r in seen.all), key_of(forbidden)
+
+
+class Alive:
+    """A liveliness watcher whose events are kept; waits with a deadline."""
+
+    def __init__(self, watcher) -> None:
+        self.watcher = watcher
+        self.events: list = []
+
+    def until(self, *wanted: tuple[str, str], timeout_s: float = WAIT_S) -> set:
+        """Wait until every (role, id) of ``wanted`` is alive; returns the alive set."""
+        deadline = time.monotonic() + timeout_s
+        while not set(wanted) <= self.watcher.alive():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise AssertionError(f"not alive in {timeout_s:g} s: "
+                                     f"{set(wanted) - self.watcher.alive()}")
+            ev = self.watcher.get(timeout=min(left, 0.05))
+            if ev is not None:
+                self.events.append(ev)
+        return self.watcher.alive()
+
+    def joined(self) -> set[tuple[str, str]]:
+        while (ev := self.watcher.get(timeout=0)) is not None:
+            self.events.append(ev)
+        return {(e.role, e.agent_id) for e in self.events if e.event == "join"}
+
+
+# ------------------------------------------------------------------------------ router
+ROUTERS = ["agents", "zenohd"]
+
+
+class Router:
+    """A router process on ``endpoint`` with ``config``; stopped by pid."""
+
+    def __init__(self, kind: str, config: Path, endpoint: str, cwd: Path) -> None:
+        if kind == "agents":
+            argv = [sys.executable, "-m", "agents", "router", "--zenoh-config", str(config),
+                    "--listen", endpoint]
+        else:
+            argv = [shutil.which("zenohd"), "-c", str(config), "-l", endpoint]
+        self.p = subprocess.Popen(argv, cwd=cwd, env={**os.environ, "PYTHONPATH": str(REPO)},
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        port = int(endpoint.rsplit(":", 1)[1])
+        deadline = time.monotonic() + 30.0
+        while True:
+            if self.p.poll() is not None:
+                raise AssertionError(f"router exited {self.p.returncode}: {self.p.stderr.read()}")
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                return
+            except OSError:
+                if time.monotonic() > deadline:
+                    self.close()
+                    raise AssertionError(f"router not listening on {endpoint} in 30 s") from None
+                time.sleep(0.02)
+
+    def stop(self) -> int:
+        """SIGINT by pid; the exit status (killed after 10 s)."""
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+        try:
+            return self.p.wait(10.0)
+        except subprocess.TimeoutExpired:
+            self.close()
+            raise AssertionError("router ignored SIGINT") from None
+
+    def close(self) -> None:
+        if self.p.poll() is None:
+            self.p.kill()
+        self.p.wait()
+        self.p.stderr.close()
+
+
+@pytest.fixture(params=ROUTERS)
+def router_kind(request) -> str:
+    if request.param == "zenohd" and shutil.which("zenohd") is None:
+        pytest.skip("zenohd is not installed (not on PATH): the same tests ran against "
+                    "python -m agents router")
+    return request.param
+
+
+def generate(out: Path, *flags: str) -> None:
+    assert cli_main(["acl", "swarm_large", *flags, "--out", str(out)]) == 0
+
+
+def client(out: Path, identity: str, endpoint: str, mode: str = "client", **inserts) -> RelnavBus:
+    """A session of ``identity`` from its generated client config, on ``endpoint``."""
+    listen = [f"tcp/127.0.0.1:{free_tcp_port()}"] if mode == "peer" else []
+    conf = zenoh_config(mode, connect=[endpoint], listen=listen,
+                        config_file=out / f"client-{identity}.json5")
+    for key, value in inserts.items():
+        conf.insert_json5(key, json.dumps(value))
+    return RelnavBus.open(conf)
+
+
+@pytest.fixture
+def usrpwd(tmp_path, router_kind):
+    """(acl dir, endpoint): a router with the generated user/password ACL of swarm_large."""
+    out = tmp_path / "acl"
+    generate(out)
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router = Router(router_kind, out / "router-secure.json5", ep, tmp_path)
+    try:
+        yield out, ep
+        assert router.stop() == 0 or router_kind == "zenohd"
+    finally:
+        router.close()
+
+
+def radio_anchor_set() -> str:
+    """The id of swarm_large's one anchor set, under which its radio host sends fixes."""
+    sc = load_scenario("swarm_large")
+    (anchors,) = LeapfrogSchedule.from_mapping(sc.radio.schedule, "radio").anchor_sets()
+    return anchor_set_id(anchors)
+
+
+# ------------------------------------------------------------------------------- tests
+def test_ugv1_cannot_deliver_as_another_identity_and_each_own_traffic_flows(usrpwd):
+    """Given the swarm_large ACL, when ugv1's credentials put a fix under ugv2, a state as
+    uav2, a health and a scan as ugv2, a radio fix under the anchor set and tokens as ugv2,
+    then none is delivered, while ugv1's, uav1's and the radio host's own traffic is."""
+    out, ep = usrpwd
+    aset = radio_anchor_set()
+    with client(out, OBSERVER, ep) as obs, client(out, "uav1", ep) as uav, \
+            client(out, "ugv1", ep) as ugv, client(out, "beacon1", ep) as radio:
+        seen = Seen(obs.subscribe(swarm_keyexpr()))
+        fixes = Seen(uav.subscribe_fixes("uav1"))
+        alive = Alive(obs.watch_alive())
+        until_delivered(ugv, lambda: fix("ugv1"), seen, fixes)
+        cannot_deliver(ugv, fix("ugv2"), fix("ugv1"), seen)
+        cannot_deliver(ugv, fix("ugv2", target="unknown"), fix("ugv1", target="unknown"), fixes)
+        cannot_deliver(ugv, fix(aset, kind="radio"), fix("ugv1"), fixes)
+        cannot_deliver(ugv, fix("ugv1", kind="radio"), fix("ugv1"), fixes)
+        cannot_deliver(ugv, state("uav2", "uav"), state("ugv1", "ugv"), seen)
+        cannot_deliver(ugv, health("ugv2"), health("ugv1"), seen)
+        cannot_deliver(ugv, scan("ugv2"), scan("ugv1"), seen)
+        # Tokens: two forbidden ones (another id; its own id under another role), then its own.
+        ugv.declare_alive("ugv", "ugv2")
+        ugv.declare_alive("uav", "ugv1")
+        ugv.declare_alive("ugv", "ugv1")
+        alive.until(("ugv", "ugv1"))
+        # The radio host: its tokens, its fixes under the anchor set, its state.
+        radio.declare_alive("beacon", "beacon1")
+        radio.declare_alive("radio", aset)
+        alive.until(("beacon", "beacon1"), ("radio", aset))
+        until_delivered(radio, lambda: fix(aset, kind="radio"), fixes, seen)
+        until_delivered(radio, lambda: state("beacon1", "beacon"), seen)
+        # uav1's own token, state and health.
+        uav.declare_alive("uav", "uav1")
+        alive.until(("uav", "uav1"))
+        until_delivered(uav, lambda: state("uav1", "uav"), seen)
+        until_delivered(uav, lambda: health("uav1"), seen)
+        # A watcher started now asks the router for every token alive.
+        late = Alive(obs.watch_alive())
+        legit = {("ugv", "ugv1"), ("beacon", "beacon1"), ("radio", aset), ("uav", "uav1")}
+        assert late.until(*legit) == legit
+        assert alive.joined() == legit and late.joined() == legit
+
+
+def test_each_identity_receives_what_its_role_needs_only(usrpwd):
+    """Given the ACL, uav1 gets the fixes for itself and healths but no states and no
+    fixes for uav2; ugv1 gets states but no fixes."""
+    out, ep = usrpwd
+    with client(out, "uav1", ep) as uav, client(out, "ugv1", ep) as ugv, \
+            client(out, "ugv2", ep) as ugv2:
+        uav_all = Seen(uav.subscribe(swarm_keyexpr()))
+        ugv_all = Seen(ugv.subscribe(swarm_keyexpr()))
+        until_delivered(ugv2, lambda: fix("ugv2"), uav_all)
+        until_delivered(ugv2, lambda: state("ugv2", "ugv"), ugv_all)
+        cannot_deliver(ugv2, fix("ugv2", target="uav2"), fix("ugv2"), uav_all)
+        cannot_deliver(ugv2, state("ugv2", "ugv"), health("ugv2"), uav_all)
+        cannot_deliver(ugv2, fix("ugv2"), state("ugv2", "ugv"), ugv_all)
+        assert {k.split("/")[2] for k in uav_all.keys()} == {"fix", "health"}
+        assert {k.split("/")[2] for k in ugv_all.keys()} == {"state"}
+
+
+def test_a_peer_mode_session_gets_no_more_than_its_identity(usrpwd):
+    """Given ugv1's credentials in a peer-mode session linked to the router, its puts as
+    ugv2 or uav2 are dropped and it receives no fixes, as in client mode."""
+    out, ep = usrpwd
+    with client(out, OBSERVER, ep) as obs, client(out, "ugv1", ep, mode="peer") as peer, \
+            client(out, "ugv2", ep) as ugv2:
+        seen = Seen(obs.subscribe(swarm_keyexpr()))
+        got = Seen(peer.subscribe(swarm_keyexpr()))
+        until_delivered(peer, lambda: fix("ugv1"), seen)
+        cannot_deliver(peer, fix("ugv2"), fix("ugv1"), seen)
+        cannot_deliver(peer, state("uav2", "uav"), state("ugv1", "ugv"), seen)
+        until_delivered(ugv2, lambda: state("ugv2", "ugv"), got)
+        cannot_deliver(ugv2, fix("ugv2", target="unknown"), state("ugv2", "ugv"), got)
+
+
+def test_a_session_without_valid_credentials_cannot_open(usrpwd):
+    out, ep = usrpwd
+    with pytest.raises(BusError):
+        RelnavBus.open(zenoh_config("client", connect=[ep], config_file=CONFIGS / "client.json5"))
+    with pytest.raises(BusError):
+        client(out, "ugv1", ep, **{"transport/auth/usrpwd/password": "guess"})
+    # A peer opens without any link unless told to fail: with exit_on_failure it cannot open.
+    with pytest.raises(BusError):
+        client(out, "ugv1", ep, mode="peer", **{"transport/auth/usrpwd/password": "guess",
+                                                 "connect/exit_on_failure": True,
+                                                 "connect/timeout_ms": 2000})
+
+
+# -------------------------------------------------------------------------------- TLS
 def _name(cn: str) -> x509.Name:
     return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)])
 
@@ -42,7 +352,8 @@ def _write(path: Path, key, cert) -> None:
 
 
 def make_pki(directory: Path, clients: list[str]) -> None:
-    """A one-day CA, a router certificate for localhost/127.0.0.1 and one client cert per CN."""
+    """A one-day CA, a router certificate (CN router) for localhost/127.0.0.1 and one client
+    certificate ``CN.pem``/``CN.key`` per common name."""
     directory.mkdir(parents=True)
     now = datetime.datetime.now(datetime.UTC)
     ca_key = ec.generate_private_key(ec.SECP256R1())
@@ -57,151 +368,65 @@ def make_pki(directory: Path, clients: list[str]) -> None:
           .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
           .sign(ca_key, hashes.SHA256()))
     _write(directory / "ca", ca_key, ca)
-    leaves = [("router", "router", ExtendedKeyUsageOID.SERVER_AUTH)]
-    leaves += [(f"client-{cn}", cn, ExtendedKeyUsageOID.CLIENT_AUTH) for cn in clients]
-    for stem, cn, usage in leaves:
+    for cn in ["router", *clients]:
         key = ec.generate_private_key(ec.SECP256R1())
         b = (builder(cn, ca.subject, key.public_key())
              .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-             .add_extension(x509.ExtendedKeyUsage([usage, ExtendedKeyUsageOID.SERVER_AUTH,
+             .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
                                                    ExtendedKeyUsageOID.CLIENT_AUTH]),
                             critical=False))
-        if stem == "router":
+        if cn == "router":
             b = b.add_extension(x509.SubjectAlternativeName(
                 [x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
                 critical=False)
-        _write(directory / stem, key, b.sign(ca_key, hashes.SHA256()))
-
-
-def start_router(config: str, workdir: Path, endpoint: str) -> Proc:
-    router = Proc([sys.executable, "-m", "agents", "router", "--zenoh-config",
-                   str(CONFIGS / config), "--listen", endpoint], cwd=workdir)
-    assert "listening on" in router.line()
-    return router
-
-
-def open_client(config: str, endpoint: str, **inserts) -> RelnavBus:
-    conf = zenoh_config("client", connect=[endpoint], config_file=CONFIGS / config)
-    for key, value in inserts.items():
-        conf.insert_json5(key.replace("__", "/"), json.dumps(value))
-    return RelnavBus.open(conf)
-
-
-def publish_for(bus: RelnavBus, msgs: list, duration_s: float = 0.6) -> None:
-    """Publish ``msgs`` repeatedly (fresh seq each round) so a slow route cannot hide a denial."""
-    deadline = time.monotonic() + duration_s
-    seq = 0
-    while time.monotonic() < deadline:
-        for m in msgs:
-            bus.publish(type(m)(**{**m.__dict__, "seq": seq}))
-        seq += 1
-        time.sleep(0.05)
-
-
-def received_sources(sub, timeout_s: float = 0.5) -> set[tuple[str, str]]:
-    time.sleep(timeout_s)
-    return {(r.msg.kind, r.msg.src) if hasattr(r.msg, "kind") else ("state", r.msg.src)
-            for r in sub.drain() if r.msg is not None}
-
-
-def laser_fix():
-    return make_fix(src="ugv1", kind="laser", target="uav1")
-
-
-def radio_fix():
-    return make_fix(src="radio1", kind="radio", target="uav1", method=None)
-
-
-def test_usrpwd_acl(tmp_path, monkeypatch):
-    (tmp_path / "zenoh-users.txt").write_text("".join(f"{u}:{p}\n" for u, p in USERS.items()))
-    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-
-    def as_user(user: str, password: str | None = None) -> RelnavBus:
-        return open_client("client-secure.json5", ep, transport__auth__usrpwd={
-            "user": user, "password": password or USERS[user]})
-
-    with start_router("router-secure.json5", tmp_path, ep) as router:
-        uav = as_user("uav1")
-        try:
-            sub = uav.subscribe_fixes("uav1")
-            states = uav.subscribe(state_key("uav1"), state_key("ugv1"))
-            watcher = uav.watch_alive()
-            # No credentials, or a wrong password: the router refuses the session.
-            with pytest.raises(BusError):
-                open_client("client.json5", ep)
-            with pytest.raises(BusError):
-                as_user("ugv1", "guess")
-            # Wrong role: uav1 and radio1 may not put laser fixes; uav1 may put its state.
-            with as_user("uav1") as intruder:
-                publish_for(intruder, [laser_fix(), radio_fix(), make_state(src="uav1")])
-            with as_user("radio1") as radio:
-                publish_for(radio, [laser_fix()])
-            assert received_sources(sub) == set()
-            assert {r.msg.src for r in states.drain()} == {"uav1"}
-            # Right roles.
-            with as_user("ugv1") as ugv, as_user("radio1") as radio:
-                ugv.declare_alive("ugv", "ugv1")
-                publish_for(ugv, [laser_fix(), make_state(src="ugv1")])
-                publish_for(radio, [radio_fix()], 0.3)
-                assert received_sources(sub) == {("laser", "ugv1"), ("radio", "radio1")}
-                assert {r.msg.src for r in states.drain()} == {"ugv1"}
-                ev = watcher.get(timeout=5)
-                assert ev is not None and (ev.event, ev.agent_id) == ("join", "ugv1")
-        finally:
-            uav.close()
-        assert router.stop() == 0
+        _write(directory / cn, key, b.sign(ca_key, hashes.SHA256()))
 
 
 def test_tls(tmp_path, monkeypatch):
     make_pki(tmp_path / "tls", [])
     monkeypatch.chdir(tmp_path)  # the configs name tls/ca.pem etc. relative to the cwd
     port = free_tcp_port()
-    with start_router("router-tls.json5", tmp_path, f"tls/127.0.0.1:{port}") as router:
+    router = Router("agents", CONFIGS / "router-tls.json5", f"tls/127.0.0.1:{port}", tmp_path)
+    try:
         ep = f"tls/localhost:{port}"
-        with open_client("client-tls.json5", ep) as a, open_client("client-tls.json5", ep) as b:
-            sub = b.subscribe_fixes("uav1")
-            publish_for(a, [laser_fix()], 0.5)
-            assert received_sources(sub) == {("laser", "ugv1")}
+        conf = zenoh_config("client", connect=[ep], config_file=CONFIGS / "client-tls.json5")
+        with RelnavBus.open(conf) as a, RelnavBus.open(conf) as b:
+            seen = Seen(b.subscribe_fixes("uav1"))
+            until_delivered(a, lambda: fix("ugv1"), seen)
         # Without the swarm CA the client cannot verify the router: no session.
         with pytest.raises(BusError):
             RelnavBus.open(zenoh_config("client", connect=[ep]))
         assert router.stop() == 0
+    finally:
+        router.close()
 
 
-def test_mtls_acl_by_common_name(tmp_path, monkeypatch):
-    make_pki(tmp_path / "tls", ["ugv1", "uav1"])
+def test_mtls_acl_by_certificate_common_name(tmp_path, monkeypatch, router_kind):
+    """Given the generated mTLS ACL, ugv1's certificate cannot deliver a fix under ugv2 or a
+    state as uav2, its own fix reaches uav1, and a session without a certificate cannot
+    open."""
+    out = tmp_path / "acl"
+    generate(out, "--mtls")
+    make_pki(tmp_path / "tls", ["ugv1", "uav1", OBSERVER])
     monkeypatch.chdir(tmp_path)
     port = free_tcp_port()
-
-    def as_cn(cn: str) -> RelnavBus:
-        return open_client("client-mtls.json5", f"tls/localhost:{port}",
-                           transport__link__tls__connect_certificate=f"tls/client-{cn}.pem",
-                           transport__link__tls__connect_private_key=f"tls/client-{cn}.key")
-
-    with start_router("router-mtls.json5", tmp_path, f"tls/127.0.0.1:{port}") as router:
-        with as_cn("uav1") as uav:
-            sub = uav.subscribe_fixes("uav1")
-            with as_cn("uav1") as intruder:
-                publish_for(intruder, [laser_fix()])
-            assert received_sources(sub) == set()
-            with as_cn("ugv1") as ugv:
-                publish_for(ugv, [laser_fix()], 0.5)
-                assert received_sources(sub) == {("laser", "ugv1")}
-            # TLS without a client certificate: the router refuses the session.
-            with pytest.raises(BusError):
-                open_client("client-tls.json5", f"tls/localhost:{port}")
-        assert router.stop() == 0
-
-
-def test_secure_configs_load():
-    for f in sorted(CONFIGS.glob("*.json5")):
-        conf = zenoh_config(config_file=f)
-        assert json.loads(conf.get_json("scouting/multicast/enabled")) is False, f.name
-    acl = json.loads(zenoh_config(config_file=CONFIGS / "router-secure.json5")
-                     .get_json("access_control"))
-    assert acl["enabled"] and acl["default_permission"] == "deny"
-    laser = next(r for r in acl["rules"] if r["id"] == "laser_fix_put")
-    assert laser["key_exprs"] == ["relnav/*/fix/laser/**"] and laser["permission"] == "allow"
-    policy = next(p for p in acl["policies"] if "laser_fix_put" in p["rules"])
-    ugvs = next(s for s in acl["subjects"] if s["id"] == policy["subjects"][0])
-    assert all(u.startswith("ugv") for u in ugvs["usernames"])
+    router = Router(router_kind, out / "router-mtls.json5", f"tls/127.0.0.1:{port}", tmp_path)
+    ep = f"tls/localhost:{port}"
+    try:
+        with client(out, OBSERVER, ep) as obs, client(out, "uav1", ep) as uav, \
+                client(out, "ugv1", ep) as ugv:
+            seen = Seen(obs.subscribe(swarm_keyexpr()))
+            fixes = Seen(uav.subscribe_fixes("uav1"))
+            until_delivered(ugv, lambda: fix("ugv1"), seen, fixes)
+            cannot_deliver(ugv, fix("ugv2"), fix("ugv1"), fixes)
+            cannot_deliver(ugv, state("uav2", "uav"), state("ugv1", "ugv"), seen)
+            # uav1's certificate: its state goes through, a fix under its name does not.
+            until_delivered(uav, lambda: state("uav1", "uav"), seen)
+            cannot_deliver(uav, fix("uav1"), state("uav1", "uav"), seen)
+        # TLS without a client certificate: the router refuses the session.
+        with pytest.raises(BusError):
+            RelnavBus.open(zenoh_config("client", connect=[ep],
+                                        config_file=CONFIGS / "client-tls.json5"))
+        assert router.stop() == 0 or router_kind == "zenohd"
+    finally:
+        router.close()

@@ -17,9 +17,12 @@ from .keys import (
     fix_subscription_keys,
     health_key,
     parse_key,
+    root_keyexpr,
     scan_key,
+    source_fixes_keyexpr,
     state_key,
     swarm_keyexpr,
+    topic_keyexpr,
 )
 from .liveliness import AliveEvent, LivelinessWatcher
 from .queue import DropOldestQueue
@@ -30,7 +33,8 @@ __all__ = [
     "MODES", "check_endpoint", "zenoh_config",
     "ROOT", "SWARM", "UNKNOWN_TARGET", "KeySpaceError", "ParsedKey", "alive_key",
     "alive_subscription_key", "fix_key", "fix_subscription_keys", "health_key", "parse_key",
-    "scan_key", "state_key", "swarm_keyexpr",
+    "root_keyexpr", "scan_key", "source_fixes_keyexpr", "state_key", "swarm_keyexpr",
+    "topic_keyexpr",
     "AliveEvent", "LivelinessWatcher", "DropOldestQueue",
     "ENCODING", "QOS", "BusCounters", "BusError", "Qos", "RelnavBus", "key_of",
     "KeyMismatchError", "Received", "SeqTracker", "Subscription", "check_key",

@@ -34,7 +34,10 @@ __all__ = [
     "alive_key",
     "fix_subscription_keys",
     "alive_subscription_key",
+    "topic_keyexpr",
+    "source_fixes_keyexpr",
     "swarm_keyexpr",
+    "root_keyexpr",
     "parse_key",
 ]
 
@@ -97,9 +100,26 @@ def alive_subscription_key(role: str | None = None, swarm: str = SWARM) -> str:
     return f"{ROOT}/{_id('swarm', swarm)}/alive/{role_part}/*"
 
 
+def topic_keyexpr(topic: str, swarm: str = SWARM) -> str:
+    """``relnav/SWARM/TOPIC/*`` for ``state``, ``scan`` or ``health``: that topic of every agent."""
+    if topic not in ("state", "scan", "health"):
+        raise KeySpaceError(f"topic: {topic!r} is not one of state, scan, health")
+    return f"{ROOT}/{_id('swarm', swarm)}/{topic}/*"
+
+
+def source_fixes_keyexpr(kind: str, source: str, swarm: str = SWARM) -> str:
+    """``relnav/SWARM/fix/KIND/SOURCE/*``: every fix one source sends, whatever its target."""
+    return f"{ROOT}/{_id('swarm', swarm)}/fix/{_kind('kind', kind)}/{_id('source', source)}/*"
+
+
 def swarm_keyexpr(swarm: str = SWARM) -> str:
     """``relnav/SWARM/**``: everything of one swarm."""
     return f"{ROOT}/{_id('swarm', swarm)}/**"
+
+
+def root_keyexpr() -> str:
+    """``relnav/**``: everything of every swarm."""
+    return f"{ROOT}/**"
 
 
 @dataclass(frozen=True)
