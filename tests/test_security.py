@@ -17,6 +17,7 @@ import ipaddress
 import itertools
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -337,6 +338,46 @@ def test_a_session_without_valid_credentials_cannot_open(usrpwd):
         client(out, "ugv1", ep, mode="peer", **{"transport/auth/usrpwd/password": "guess",
                                                  "connect/exit_on_failure": True,
                                                  "connect/timeout_ms": 2000})
+
+
+@pytest.mark.slow
+def test_agents_fly_through_the_generated_acl(tmp_path):
+    """Given `acl` for a 30 s paper_circle, a router with it and a UGV and a UAV agent as
+    clients with their generated configs, when they agree on the epoch over the router and
+    fly, then the UAV fuses the UGV's laser fixes: the ACL lets through what the roles use."""
+    text = (REPO / "configs" / "scenarios" / "paper_circle.toml").read_text()
+    scenario = tmp_path / "paper_30s.toml"
+    scenario.write_text(re.sub(r"^duration_s = .*$", "duration_s = 30.0", text, flags=re.M))
+    out = tmp_path / "acl"
+    assert cli_main(["acl", str(scenario), "--out", str(out)]) == 0
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router = Router("agents", out / "router-secure.json5", ep, tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    agents = []
+    try:
+        for role, aid in (("ugv", "ugv1"), ("uav", "uav1")):
+            agents.append(subprocess.Popen(
+                [sys.executable, "-m", "agents", "agent", role, "--id", aid, "--scenario",
+                 str(scenario), "--speed", "5", "--zenoh-config", str(out / f"client-{aid}.json5"),
+                 "--connect", ep, "--start-in", "2", "--out", str(tmp_path / "run")],
+                cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                text=True))
+        outputs = [a.communicate(timeout=90.0) for a in agents]
+        assert [a.returncode for a in agents] == [0, 0], [err for _, err in outputs]
+        assert router.stop() == 0
+    finally:
+        for a in agents:
+            if a.poll() is None:
+                a.kill()
+            a.communicate()
+        router.close()
+    starts = [re.search(r"agent \S+ \(\w+\) epoch ([0-9.]+) \((\w+)", o) for o, _ in outputs]
+    assert all(starts), outputs
+    assert starts[0][1] == starts[1][1] and sorted(m[2] for m in starts) == ["adopted", "opened"]
+    uav = json.loads((tmp_path / "run" / "metrics-uav1.json").read_text())["uavs"]["uav1"]
+    ugv = json.loads((tmp_path / "run" / "metrics-ugv1.json").read_text())["ugvs"]["ugv1"]
+    assert ugv["fixes_published"] >= 80     # two plane crossings per circuit, ~5 scans each
+    assert uav["fixes_fused"]["laser"] >= 0.5 * ugv["fixes_published"]
 
 
 # -------------------------------------------------------------------------------- TLS
