@@ -54,7 +54,7 @@ pytestmark = pytest.mark.processes
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs" / "zenoh"
-WAIT_S = 10.0
+WAIT_S = 20.0   # s: a deadline, reached only on failure (the machine may be loaded)
 _seq = itertools.count()
 _marker = itertools.count(1)
 
@@ -288,11 +288,12 @@ def test_ugv1_cannot_deliver_as_another_identity_and_each_own_traffic_flows(usrp
         alive.until(("uav", "uav1"))
         until_delivered(uav, lambda: state("uav1", "uav"), seen)
         until_delivered(uav, lambda: health("uav1"), seen)
-        # A watcher started now asks the router for every token alive.
-        late = Alive(obs.watch_alive())
+        # A session started now asks the router for every token alive.
         legit = {("ugv", "ugv1"), ("beacon", "beacon1"), ("radio", aset), ("uav", "uav1")}
-        assert late.until(*legit) == legit
-        assert alive.joined() == legit and late.joined() == legit
+        with client(out, "uav2", ep) as newcomer:
+            late = Alive(newcomer.watch_alive())
+            assert late.until(*legit) == legit
+            assert alive.joined() == legit and late.joined() == legit
 
 
 def test_each_identity_receives_what_its_role_needs_only(usrpwd):
