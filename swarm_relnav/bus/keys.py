@@ -54,7 +54,9 @@ __all__ = [
     "health_subscription_key",
     "probe_subscription_key",
     "alive_subscription_key",
+    "source_fixes_keyexpr",
     "swarm_keyexpr",
+    "root_keyexpr",
     "parse_key",
 ]
 
@@ -170,9 +172,19 @@ def alive_subscription_key(role: str | None = None, swarm: str = SWARM) -> str:
     return f"{_prefix(swarm)}alive/{role_part}/*"
 
 
+def source_fixes_keyexpr(kind: str, source: str, swarm: str = SWARM) -> str:
+    """``relnav/SWARM/fix/KIND/SOURCE/*``: every fix one source sends, whatever its target."""
+    return f"{_prefix(swarm)}fix/{_kind('kind', kind)}/{_id('source', source)}/*"
+
+
 def swarm_keyexpr(swarm: str = SWARM) -> str:
     """``relnav/SWARM/**``: everything of one swarm."""
     return f"{_prefix(swarm)}**"
+
+
+def root_keyexpr() -> str:
+    """``relnav/**``: everything of every swarm."""
+    return f"{ROOT}/**"
 
 
 @dataclass(frozen=True)
