@@ -16,7 +16,7 @@ from swarm_relnav.earth import Origin
 from swarm_relnav.ekf import BG_ID, P_ID, PHI_ID, V_ID
 from swarm_relnav.errors import ConfigError, InputError
 from swarm_relnav.mavlink import messages as mm
-from swarm_relnav.mavlink.bridge import MavlinkBridge, _Ticker
+from swarm_relnav.mavlink.bridge import MavlinkBridge, Ticker
 from swarm_relnav.mavlink.config import BridgeConfig
 from swarm_relnav.mavlink.estimate import (
     NavEstimate,
@@ -186,7 +186,7 @@ def test_from_ekf_takes_named_blocks_of_insekf():
 
 
 def test_ticker_deadlines_do_not_drift_and_late_ticks_are_skipped():
-    t = _Ticker(30.0, 100.0, lambda: None)
+    t = Ticker(30.0, 100.0, lambda: None)
     for k in range(1, 301):
         t.advance(t.due + 0.004)  # every action runs 4 ms late
         assert t.due == pytest.approx(100.0 + k / 30.0, abs=1e-9)
@@ -350,7 +350,7 @@ def test_urls_and_config_are_validated():
         BridgeConfig(url="udpout:127.0.0.1:14550", imu_source="imu")
 
 
-# -- bridge dispatch (no sockets: messages handed to the receive handler) -------------------
+# -- bridge dispatch (no sockets: messages handed to MavlinkBridge.handle) --------------------
 
 def _from(msg, src_component: int = 1):
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=src_component)
@@ -361,17 +361,17 @@ def test_bridge_dispatch_filters_and_counts():
     bridge = MavlinkBridge(BridgeConfig(url="udpout:127.0.0.1:9", imu_id=1))
     imu = mavlink2.MAVLink_highres_imu_message(2_000_000, 0, 0, -9.8, 0, 0, 0.1,
                                                0, 0, 0, 0, 0, 0, 0, 0x3F, 1)
-    bridge._handle(_from(imu))
+    bridge.handle(_from(imu))
     assert bridge.counters["rx_unsynced"] == 1 and bridge.drain_imu() == []
     for k in range(5):  # five exchanges: the autopilot clock is 1.5 s ahead
         _, ts1 = bridge.timesync.request(k * 10**8)
         bridge.timesync.on_response(ts1 + 1_500_000_000 + 1000, ts1, ts1 + 2000)
-    bridge._handle(_from(imu))
-    bridge._handle(_from(imu, src_component=191))        # not the autopilot
+    bridge.handle(_from(imu))
+    bridge.handle(_from(imu, src_component=191))        # not the autopilot
     other = mavlink2.MAVLink_highres_imu_message(2_000_000, 0, 0, -9.8, 0, 0, 0.1,
                                                  0, 0, 0, 0, 0, 0, 0, 0x3F, 0)
-    bridge._handle(_from(other))                           # IMU1, but imu_id = 1 (IMU2)
-    bridge._handle(_from(mavlink2.MAVLink_scaled_imu_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)))
+    bridge.handle(_from(other))                           # IMU1, but imu_id = 1 (IMU2)
+    bridge.handle(_from(mavlink2.MAVLink_scaled_imu_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)))
     (s,) = bridge.drain_imu()
     assert s.t == pytest.approx(0.5, abs=1e-9)
     np.testing.assert_allclose(s.w_ib_b, [0, 0, 0.1], rtol=1e-6)

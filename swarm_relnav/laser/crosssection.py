@@ -21,7 +21,7 @@ import numpy as np
 from swarm_relnav.jit import kernel
 
 from .geometry import ScanGeometry
-from .targets import _CORNER_SIGNS, Cuboid
+from .targets import CORNER_SIGNS, Cuboid
 
 __all__ = ["CrossSection", "box_cut", "cross_section", "cross_section_ranges", "plane_cut"]
 
@@ -104,7 +104,7 @@ def box_cut(C_sb: np.ndarray, half_m: np.ndarray, d_m: float) -> np.ndarray | No
     edges (m). None if the plane misses the box.
     """
     pts = _box_cut_kernel(np.asarray(C_sb, dtype=float), np.asarray(half_m, dtype=float),
-                          float(d_m), _CORNER_SIGNS, _EDGE_I, _EDGE_J)
+                          float(d_m), CORNER_SIGNS, _EDGE_I, _EDGE_J)
     return pts if len(pts) >= 3 else None
 
 

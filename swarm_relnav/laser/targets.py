@@ -14,14 +14,14 @@ import numpy as np
 
 from swarm_relnav.errors import InputError
 
-__all__ = ["Cuboid", "UAV_SIZE_M"]
+__all__ = ["CORNER_SIGNS", "Cuboid", "UAV_SIZE_M"]
 
 UAV_SIZE_M = (0.6, 0.6, 0.25)
 """The paper's quadrocopter as seen in its flight test (m): length, width, height."""
 
 # Corner signs (8, 3) and, per face, its outward axis and sign.
-_CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
-                         dtype=float)
+CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+                        dtype=float)
 _FACE_AXES = ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0))
 
 
@@ -99,7 +99,7 @@ class Cuboid:
 
     def corners_n(self) -> np.ndarray:
         """The 8 corners in n (m), shape (8, 3)."""
-        return self.p_n + (_CORNER_SIGNS * self.half_m) @ self.C_nb.T
+        return self.p_n + (CORNER_SIGNS * self.half_m) @ self.C_nb.T
 
     def faces_n(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """The 6 faces as ``(centre_n, outward unit normal_n, in-plane half extents (2,))``.

@@ -35,12 +35,12 @@ from .pose_in import PoseFromAutopilot, PoseSample
 from .signing import load_key
 from .timesync import TimeSync
 
-__all__ = ["MavlinkBridge"]
+__all__ = ["MavlinkBridge", "Ticker"]
 
 log = logging.getLogger(__name__)
 
 
-class _Ticker:
+class Ticker:
     """Deadlines ``t0 + k * period`` of one periodic task."""
 
     def __init__(self, rate_hz: float, t0: float, action: Callable[[], None]) -> None:
@@ -92,7 +92,7 @@ class MavlinkBridge:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self.link: MavlinkLink | None = None
-        self.tickers: dict[str, _Ticker] = {}
+        self.tickers: dict[str, Ticker] = {}
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -102,9 +102,9 @@ class MavlinkBridge:
                                 c.require_signed)
         t0 = time.monotonic()
         self.tickers = {
-            "heartbeat": _Ticker(c.heartbeat_rate_hz, t0, self._send_heartbeat),
-            "estimate": _Ticker(c.rate_hz, t0, self._send_estimate),
-            "timesync": _Ticker(c.timesync_rate_hz, t0, self._send_timesync),
+            "heartbeat": Ticker(c.heartbeat_rate_hz, t0, self._send_heartbeat),
+            "estimate": Ticker(c.rate_hz, t0, self._send_estimate),
+            "timesync": Ticker(c.timesync_rate_hz, t0, self._send_timesync),
         }
         self._threads = [threading.Thread(target=self._tx_loop, name="mavlink-tx", daemon=True),
                          threading.Thread(target=self._rx_loop, name="mavlink-rx", daemon=True)]
@@ -234,12 +234,17 @@ class MavlinkBridge:
                 continue
             for m in msgs:
                 try:
-                    self._handle(m)
+                    self.handle(m)
                 except Exception:
                     self.counters["rx_errors"] += 1
                     log.debug("mavlink message %s not handled", m.get_type(), exc_info=True)
 
-    def _handle(self, m) -> None:
+    def handle(self, m) -> None:
+        """Dispatch one received MAVLink message: filter, count, queue its sample.
+
+        The receive loop calls it for every message the link returns; a program
+        that reads the link itself hands its messages in here.
+        """
         kind = m.get_type()
         if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
             return

@@ -61,7 +61,7 @@ from scipy.stats import chi2
 
 from swarm_relnav.errors import InputError
 from swarm_relnav.kalman import sym3_inverse
-from swarm_relnav.radio._config import check_choice, check_int, check_number
+from swarm_relnav.radio.checks import check_choice, check_int, check_number
 
 __all__ = ["NO_FIX_REASONS", "SOLVERS", "MultilatConfig", "MultilatResult", "multilaterate", "gdop"]
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_relnav.errors import InputError
-from swarm_relnav.radio._config import check_choice, check_number
+from swarm_relnav.radio.checks import check_choice, check_number
 from swarm_relnav.radio.faults import RadioFaults
 
 __all__ = ["OUTLIER_MODELS", "RangingConfig", "OcclusionBox", "RangingModel", "segments_blocked"]

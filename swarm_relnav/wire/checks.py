@@ -31,7 +31,7 @@ QUAT_NORM_TOL = 1e-6
 HEALTH_STATUSES = frozenset({"ok", "degraded", "failed"})
 ID_PATTERN = r"[A-Za-z0-9_-]{1,32}"
 KIND_PATTERN = r"[a-z0-9_]{1,16}"
-_UINT64_MAX = 2**64 - 1
+UINT64_MAX = 2**64 - 1
 
 _ID_RE = re.compile(ID_PATTERN)
 _KIND_RE = re.compile(KIND_PATTERN)
@@ -51,29 +51,29 @@ def valid_kind(s: object) -> bool:
     return type(s) is str and _KIND_FULL(s) is not None
 
 
-def _check_id(name: str, s: object) -> str:
+def check_id(name: str, s: object) -> str:
     if type(s) is str and _ID_FULL(s) is not None:
         return s
     raise IdError(f"{name}: {s!r} does not match {ID_PATTERN}")
 
 
-def _check_kind(name: str, s: object) -> str:
+def check_kind(name: str, s: object) -> str:
     if type(s) is str and _KIND_FULL(s) is not None:
         return s
     raise IdError(f"{name}: {s!r} does not match {KIND_PATTERN}")
 
 
-def _check_uint(name: str, x: object) -> int:
+def check_uint(name: str, x: object) -> int:
     if type(x) is not int:
         if isinstance(x, bool) or not isinstance(x, (int, np.integer)):
             raise FieldTypeError(f"{name}: expected an unsigned int, got {type(x).__name__}")
         x = int(x)
-    if 0 <= x <= _UINT64_MAX:
+    if 0 <= x <= UINT64_MAX:
         return x
     raise FieldValueError(f"{name}: {x} is outside 0..2**64-1")
 
 
-def _check_float(name: str, x: object) -> float:
+def check_float(name: str, x: object) -> float:
     if type(x) is not float:
         if isinstance(x, bool) or not isinstance(x, (float, int, np.floating, np.integer)):
             raise FieldTypeError(f"{name}: expected a number, got {type(x).__name__}")
@@ -87,7 +87,7 @@ _F64 = np.dtype(np.float64)
 _ISFINITE = math.isfinite
 
 
-def _floats_of(name: str, x: object, shape: tuple[int, ...]) -> list[float]:
+def floats_of(name: str, x: object, shape: tuple[int, ...]) -> list[float]:
     """Row-major Python floats of array-like ``x`` of exactly ``shape``, all finite."""
     if type(x) is not np.ndarray:
         try:
@@ -107,14 +107,14 @@ def _floats_of(name: str, x: object, shape: tuple[int, ...]) -> list[float]:
     return flat
 
 
-def _frozen_base(flat: list[float]) -> np.ndarray:
+def frozen_base(flat: list[float]) -> np.ndarray:
     """One read-only float64 array; the message's arrays are views into it (one allocation)."""
     base = np.array(flat, dtype=_F64)
     base.setflags(write=False)
     return base
 
 
-def _check_cov(name: str, c: list[float]) -> None:
+def check_cov(name: str, c: list[float]) -> None:
     """Symmetric PSD test of a row-major 3x3 matrix by all its principal minors (Sylvester)."""
     c00, c01, c02, c10, c11, c12, c20, c21, c22 = c
     scale = max(max(c), -min(c))

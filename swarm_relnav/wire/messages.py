@@ -5,24 +5,24 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from math import isfinite
 from types import MappingProxyType
 
 import numpy as np
 
 from .checks import (
-    _ISFINITE,
-    _UINT64_MAX,
     HEALTH_STATUSES,
     MAX_HEALTH_SUBSYSTEMS,
     MAX_SCAN_RAYS,
     QUAT_NORM_TOL,
-    _check_cov,
-    _check_float,
-    _check_id,
-    _check_kind,
-    _check_uint,
-    _floats_of,
-    _frozen_base,
+    UINT64_MAX,
+    check_cov,
+    check_float,
+    check_id,
+    check_kind,
+    check_uint,
+    floats_of,
+    frozen_base,
 )
 from .errors import ArrayLengthError, FieldTypeError, FieldValueError
 
@@ -79,8 +79,8 @@ class RelativeFix:
 
     def __post_init__(self) -> None:
         _set_fix(self, self.src, self.seq, self.t, self.kind, self.target,
-                 _floats_of("p_n", self.p_n, (3,)), _floats_of("cov_n", self.cov_n, (3, 3)),
-                 _floats_of("rel_g", self.rel_g, (3,)), _floats_of("obs_p_n", self.obs_p_n, (3,)),
+                 floats_of("p_n", self.p_n, (3,)), floats_of("cov_n", self.cov_n, (3, 3)),
+                 floats_of("rel_g", self.rel_g, (3,)), floats_of("obs_p_n", self.obs_p_n, (3,)),
                  self.n_rays, self.n_scans, self.quality, self.method)
 
     __eq__ = _frozen_array_eq
@@ -94,25 +94,25 @@ def _set_fix(obj: RelativeFix, src, seq, t, kind, target, p: list, cov: list, re
     Shared by the constructor and the decoder, so both accept exactly the same messages.
     """
     if not (type(seq) is int and type(n_rays) is int and type(n_scans) is int
-            and 0 <= seq <= _UINT64_MAX and 0 <= n_rays <= _UINT64_MAX
-            and 0 <= n_scans <= _UINT64_MAX):
-        seq = _check_uint("seq", seq)
-        n_rays = _check_uint("n_rays", n_rays)
-        n_scans = _check_uint("n_scans", n_scans)
-    if not (type(t) is float and type(quality) is float and _ISFINITE(t)
-            and _ISFINITE(quality)):
-        t = _check_float("t", t)
-        quality = _check_float("quality", quality)
+            and 0 <= seq <= UINT64_MAX and 0 <= n_rays <= UINT64_MAX
+            and 0 <= n_scans <= UINT64_MAX):
+        seq = check_uint("seq", seq)
+        n_rays = check_uint("n_rays", n_rays)
+        n_scans = check_uint("n_scans", n_scans)
+    if not (type(t) is float and type(quality) is float and isfinite(t)
+            and isfinite(quality)):
+        t = check_float("t", t)
+        quality = check_float("quality", quality)
     if not 0.0 <= quality <= 1.0:
         raise FieldValueError(f"quality: {quality} is outside 0..1")
-    _check_cov("cov_n", cov)
-    base = _frozen_base(p + cov + rel + obs)
+    check_cov("cov_n", cov)
+    base = frozen_base(p + cov + rel + obs)
     # Frozen: the fields are written once, here, straight into the instance dict.
     obj.__dict__.update(
-        src=_check_id("src", src), seq=seq, t=t, kind=_check_kind("kind", kind),
-        target=_check_id("target", target), p_n=base[0:3], cov_n=base[3:12].reshape(3, 3),
+        src=check_id("src", src), seq=seq, t=t, kind=check_kind("kind", kind),
+        target=check_id("target", target), p_n=base[0:3], cov_n=base[3:12].reshape(3, 3),
         rel_g=base[12:15], obs_p_n=base[15:18], n_rays=n_rays, n_scans=n_scans,
-        quality=quality, method=None if method is None else _check_id("method", method))
+        quality=quality, method=None if method is None else check_id("method", method))
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,9 +142,9 @@ class NavState:
 
     def __post_init__(self) -> None:
         _set_state(self, self.src, self.seq, self.t, self.role,
-                   _floats_of("p_n", self.p_n, (3,)), _floats_of("v_n", self.v_n, (3,)),
-                   _floats_of("q_nb", self.q_nb, (4,)),
-                   _floats_of("pos_std_m", self.pos_std_m, (3,)), self.aiding)
+                   floats_of("p_n", self.p_n, (3,)), floats_of("v_n", self.v_n, (3,)),
+                   floats_of("q_nb", self.q_nb, (4,)),
+                   floats_of("pos_std_m", self.pos_std_m, (3,)), self.aiding)
 
     __eq__ = _frozen_array_eq
     __hash__ = None
@@ -158,11 +158,11 @@ def _set_state(obj: NavState, src, seq, t, role, p: list, v: list, q: list, std:
         raise FieldValueError(f"q_nb: norm {norm} is not 1")
     if min(std) < 0.0:
         raise FieldValueError("pos_std_m: negative standard deviation")
-    base = _frozen_base(p + v + q + std)
+    base = frozen_base(p + v + q + std)
     obj.__dict__.update(
-        src=_check_id("src", src), seq=_check_uint("seq", seq), t=_check_float("t", t),
-        role=_check_kind("role", role), p_n=base[0:3], v_n=base[3:6], q_nb=base[6:10],
-        pos_std_m=base[10:13], aiding=_check_kind("aiding", aiding))
+        src=check_id("src", src), seq=check_uint("seq", seq), t=check_float("t", t),
+        role=check_kind("role", role), p_n=base[0:3], v_n=base[3:6], q_nb=base[6:10],
+        pos_std_m=base[10:13], aiding=check_kind("aiding", aiding))
 
 
 @dataclass(frozen=True)
@@ -188,9 +188,9 @@ class Scan:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        _check_id("src", self.src)
-        s(self, "seq", _check_uint("seq", self.seq))
-        s(self, "t", _check_float("t", self.t))
+        check_id("src", self.src)
+        s(self, "seq", check_uint("seq", self.seq))
+        s(self, "t", check_float("t", self.t))
         if not isinstance(self.ranges_mm, (bytes, bytearray, memoryview)):
             raise FieldTypeError(f"ranges_mm: expected bytes, got {type(self.ranges_mm).__name__}")
         r = bytes(self.ranges_mm)
@@ -198,7 +198,7 @@ class Scan:
             raise ArrayLengthError(f"ranges_mm: {len(r)} bytes is odd or over {MAX_SCAN_RAYS} rays")
         s(self, "ranges_mm", r)
         for name in ("theta1_rad", "dtheta_rad", "phi_s_rad"):
-            s(self, name, _check_float(name, getattr(self, name)))
+            s(self, name, check_float(name, getattr(self, name)))
 
     @classmethod
     def from_ranges_m(cls, src: str, seq: int, t: float, ranges_m: np.ndarray,
@@ -232,15 +232,15 @@ class Health:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        _check_id("src", self.src)
-        s(self, "seq", _check_uint("seq", self.seq))
-        s(self, "t", _check_float("t", self.t))
+        check_id("src", self.src)
+        s(self, "seq", check_uint("seq", self.seq))
+        s(self, "t", check_float("t", self.t))
         if not isinstance(self.subsystems, Mapping):
             raise FieldTypeError("subsystems: expected a map")
         if len(self.subsystems) > MAX_HEALTH_SUBSYSTEMS:
             raise ArrayLengthError(f"subsystems: more than {MAX_HEALTH_SUBSYSTEMS} entries")
         for name, status in self.subsystems.items():
-            _check_id("subsystems name", name)
+            check_id("subsystems name", name)
             if type(status) is not str or status not in HEALTH_STATUSES:
                 raise FieldValueError(f"subsystems[{name!r}]: {status!r} is not ok|degraded|failed")
         s(self, "subsystems", MappingProxyType(dict(self.subsystems)))
