@@ -216,10 +216,25 @@ def unit_quaternion(q_nb, name: str = "q_nb") -> tuple[float, float, float, floa
 
 
 class NavigationOutputs:
-    """``p_n``, ``v_n``, ``q_nb`` as arrays, from the ``nominal`` record of the class using it."""
+    """``t``, ``nominal`` and ``p_n``, ``v_n``, ``q_nb`` as arrays, for a navigator.
+
+    The class using it keeps the time of its newest IMU sample in ``_t`` (s) and its
+    solution in ``_nom`` (a `NominalState`).
+    """
 
     __slots__ = ()
-    nominal: NominalState
+    _t: float
+    _nom: NominalState
+
+    @property
+    def t(self) -> float:
+        """Time of the newest IMU sample, s."""
+        return self._t
+
+    @property
+    def nominal(self) -> NominalState:
+        """The current nominal state (immutable); ``p_n``, ``v_n``, ``q_nb`` give it as arrays."""
+        return self._nom
 
     @property
     def p_n(self) -> np.ndarray:
@@ -288,11 +303,3 @@ class Strapdown(NavigationOutputs):
     def state(self) -> InsState:
         return InsState(self._t, self.p_n, self.v_n, self.q_nb)
 
-    @property
-    def t(self) -> float:
-        return self._t
-
-    @property
-    def nominal(self) -> NominalState:
-        """The current solution (immutable); its biases are the ones `set_bias` removes."""
-        return self._nom

@@ -59,20 +59,6 @@ def wait_matched(session: zenoh.Session, key: str) -> None:
         pub.undeclare()
 
 
-@pytest.fixture
-def peers():
-    """Two peer buses: a listens on a loopback port, b connects to it."""
-    port = free_tcp_port()
-    a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{port}"]))
-    b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{port}"],
-                                    listen=[f"tcp/127.0.0.1:{free_tcp_port()}"]))
-    try:
-        yield a, b
-    finally:
-        b.close()
-        a.close()
-
-
 # --- keys -------------------------------------------------------------------------
 
 def test_key_builders_follow_design():
@@ -187,8 +173,8 @@ def test_seq_tracker_statuses():
 
 # --- live sessions ------------------------------------------------------------------
 
-def test_peer_to_peer_fix(peers):
-    a, b = peers
+def test_peer_to_peer_fix(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     key = fix_key("laser", "ugv1", "uav1")
     wait_matched(a.session, key)
@@ -201,8 +187,8 @@ def test_peer_to_peer_fix(peers):
     assert a.counters().published == 1 and b.counters().delivered == 1
 
 
-def test_uav_gets_own_and_unknown_fixes_only(peers):
-    a, b = peers
+def test_uav_gets_own_and_unknown_fixes_only(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     for target in ("uav1", "unknown"):
         wait_matched(a.session, fix_key("radio", "anchors1", target))
@@ -215,8 +201,8 @@ def test_uav_gets_own_and_unknown_fixes_only(peers):
     assert sorted(r.msg.target for r in sub.drain()) == ["uav1", "unknown"]
 
 
-def test_all_message_types_qos_and_encoding(peers):
-    a, b = peers
+def test_all_message_types_qos_and_encoding(peer_buses):
+    a, b = peer_buses
     samples = []
     raw = b.session.declare_subscriber("relnav/**", samples.append)
     try:
@@ -243,14 +229,14 @@ def test_all_message_types_qos_and_encoding(peers):
     assert by_key[key_of(msgs[1])].congestion_control == zenoh.CongestionControl.DROP
 
 
-def test_publish_helpers_check_type(peers):
-    a, _ = peers
+def test_publish_helpers_check_type(peer_buses):
+    a, _ = peer_buses
     with pytest.raises(TypeError):
         a.publish_fix(make_state())
 
 
-def test_publish_numbers_each_key_from_zero(peers):
-    a, b = peers
+def test_publish_numbers_each_key_from_zero(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe("relnav/default/**")
     for m in (make_state(), make_health()):
         wait_matched(a.session, key_of(m))
@@ -263,9 +249,9 @@ def test_publish_numbers_each_key_from_zero(peers):
     assert b.counters().lost == 0
 
 
-def test_sequence_gaps_duplicates_and_reorder_are_counted(peers):
+def test_sequence_gaps_duplicates_and_reorder_are_counted(peer_buses):
     # A sender that numbers its own messages (a raw Zenoh peer) skips, repeats and reorders.
-    a, b = peers
+    a, b = peer_buses
     sub = b.subscribe(state_key("uav1"))
     wait_matched(a.session, state_key("uav1"))
     for seq in (0, 1, 4, 4, 2, 5):
@@ -277,8 +263,8 @@ def test_sequence_gaps_duplicates_and_reorder_are_counted(peers):
     assert (c.lost, c.duplicates, c.out_of_order, c.dropped) == (2, 1, 1, 2)
 
 
-def test_decode_errors_and_key_mismatch_become_records(peers):
-    a, b = peers
+def test_decode_errors_and_key_mismatch_become_records(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     key = fix_key("laser", "ugv1", "uav1")
     wait_matched(a.session, key)
@@ -298,8 +284,8 @@ def test_decode_errors_and_key_mismatch_become_records(peers):
                                       "decode_errors": 4}
 
 
-def test_full_queue_drops_oldest_and_counts(peers):
-    a, b = peers
+def test_full_queue_drops_oldest_and_counts(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe(scan_key("ugv1"), maxlen=3)
     wait_matched(a.session, scan_key("ugv1"))
     for _ in range(10):
@@ -340,8 +326,8 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
         a.close()
 
 
-def test_late_subscriber_starts_clean(peers):
-    a, b = peers
+def test_late_subscriber_starts_clean(peer_buses):
+    a, b = peer_buses
     for _ in range(5):
         a.publish_state(make_state())
     sub = b.subscribe(state_key("uav1"))
@@ -354,8 +340,8 @@ def test_late_subscriber_starts_clean(peers):
     assert b.counters().lost == 0
 
 
-def test_liveliness_join_initial_get_and_leave(peers):
-    a, b = peers
+def test_liveliness_join_initial_get_and_leave(peer_buses):
+    a, b = peer_buses
     a.declare_alive("ugv", "ugv1")
     watcher = b.watch_alive()
     ev = watcher.get(timeout=5)  # token existed before the watcher: found by the initial get
@@ -370,8 +356,8 @@ def test_liveliness_join_initial_get_and_leave(peers):
     assert watcher.get(timeout=0.2) is None
 
 
-def test_role_filtered_watcher(peers):
-    a, b = peers
+def test_role_filtered_watcher(peer_buses):
+    a, b = peer_buses
     watcher = b.watch_alive("uav")
     a.declare_alive("ugv", "ugv1")
     a.declare_alive("uav", "uav2")
@@ -391,8 +377,8 @@ def test_receive_clock_is_the_bus_clock():
     assert rec.t_rx == 42.0 and isinstance(rec.msg, RelativeFix)
 
 
-def test_drain_all_empties_every_subscription(peers):
-    a, b = peers
+def test_drain_all_empties_every_subscription(peer_buses):
+    a, b = peer_buses
     fixes, states = b.subscribe_fixes("uav1"), b.subscribe(state_key("uav1"))
     for m in (make_fix(), make_state()):
         wait_matched(a.session, key_of(m))
@@ -403,8 +389,8 @@ def test_drain_all_empties_every_subscription(peers):
     assert b.drain_all() == [] and fixes.drain() == [] and states.drain() == []
 
 
-def test_link_probes_hear_the_other_sessions_only(peers):
-    a, b = peers
+def test_link_probes_hear_the_other_sessions_only(peer_buses):
+    a, b = peer_buses
     pa, pb = a.probe("pa"), b.probe("pb")
     wait_matched(a.session, probe_key("pa"))
 
@@ -417,8 +403,8 @@ def test_link_probes_hear_the_other_sessions_only(peers):
     pa.close()
 
 
-def test_subscription_matches_its_key_expressions(peers):
-    _, b = peers
+def test_subscription_matches_its_key_expressions(peer_buses):
+    _, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     assert sub.matches(fix_key("laser", "ugv1", "uav1"))
     assert sub.matches(fix_key("radio", "a", "unknown"))
@@ -435,8 +421,8 @@ def test_bad_keyexpr_and_swarm():
             bus.subscribe("a//b")
 
 
-def test_cov_arrays_survive_transport(peers):
-    a, b = peers
+def test_cov_arrays_survive_transport(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     wait_matched(a.session, key_of(make_fix()))
     cov = np.array([[0.04, 0.01, 0.0], [0.01, 0.05, 0.002], [0.0, 0.002, 0.09]])

@@ -136,6 +136,15 @@ def _fly(ekf, traj, t1, fixes, seed=0, deliver=None):
     return samples
 
 
+def _flown(t1):
+    """A default filter started on `CircleClimb` at 0 and flown to ``t1`` (s) without fixes."""
+    traj = CircleClimb()
+    ekf = _ekf()
+    _start(ekf, traj)
+    _fly(ekf, traj, t1, {})
+    return traj, ekf
+
+
 def test_delayed_fixes_give_the_same_estimate_as_on_time_fixes():
     traj = CircleClimb()
     rng = np.random.default_rng(4)
@@ -197,10 +206,7 @@ def test_out_of_order_fixes_are_fused_in_time_order():
 
 
 def test_fix_older_than_the_history_is_rejected_and_changes_nothing():
-    traj = CircleClimb()
-    ekf = _ekf()
-    _start(ekf, traj)
-    _fly(ekf, traj, 2.0, {})
+    traj, ekf = _flown(2.0)
     p, P = ekf.p_n, ekf.P
     res = ekf.fuse_position(2.0 - 0.6, traj.p_n(1.4), np.eye(3) * 0.01)
     assert not res.accepted and res.reason == "too_old"
@@ -220,10 +226,7 @@ def test_fix_older_than_the_history_is_rejected_and_changes_nothing():
     ],
 )
 def test_bad_fix_covariance_is_an_error_and_changes_nothing(cov, match):
-    traj = CircleClimb()
-    ekf = _ekf()
-    _start(ekf, traj)
-    _fly(ekf, traj, 0.5, {})
+    traj, ekf = _flown(0.5)
     p, P = ekf.p_n, ekf.P
     with pytest.raises(InputError, match=match):
         ekf.fuse_position(0.5, traj.p_n(0.5), cov)
@@ -265,10 +268,7 @@ def test_the_filter_alone_gates_a_persistent_offset_and_never_resets():
 
 
 def test_reset_position_sets_the_fix_and_widens_the_velocity_and_is_replayed():
-    traj = CircleClimb()
-    ekf = _ekf()
-    _start(ekf, traj)
-    _fly(ekf, traj, 2.0, {})
+    traj, ekf = _flown(2.0)
     z = traj.p_n(1.8) + [30.0, 0.0, 0.0]
     R = np.diag([0.01, 0.02, 0.03])
     assert ekf.reset_position(1.8, z, R, vel_std_m_s=2.0)      # 0.2 s in the past
@@ -371,10 +371,7 @@ def test_levelling_keeps_the_down_axis_bias_variance_above_the_curvature_term(se
 
 
 def test_check_position_tests_without_changing_the_state():
-    traj = CircleClimb()
-    ekf = _ekf()
-    _start(ekf, traj)
-    _fly(ekf, traj, 1.0, {})
+    traj, ekf = _flown(1.0)
     p, P = ekf.p_n, ekf.P
     good = ekf.check_position(1.0, traj.p_n(1.0), np.eye(3) * 0.01)
     bad = ekf.check_position(1.0, traj.p_n(1.0) + [20.0, 0, 0], np.eye(3) * 0.01)

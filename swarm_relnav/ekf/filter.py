@@ -541,16 +541,6 @@ class InsEkf(NavigationOutputs):
 
     # ------------------------------------------------------------- outputs
     @property
-    def t(self) -> float:
-        """Time of the newest IMU sample, s."""
-        return self._t
-
-    @property
-    def nominal(self) -> NominalState:
-        """The current nominal state (immutable); ``p_n``, ``v_n``, ``q_nb`` give it as arrays."""
-        return self._nom
-
-    @property
     def C_nb(self) -> np.ndarray:
         """Attitude DCM (body to n)."""
         return quat_to_dcm(self._nom.q_nb)

@@ -107,18 +107,12 @@ class BridgeConfig:
         for name in ("rate_hz", "heartbeat_rate_hz", "timesync_rate_hz", "coast_limit_s",
                      "baud", "queue_len"):
             _positive(name, getattr(self, name))
-        if self.message not in OUT_MESSAGES:
-            raise ConfigError(f"mavlink message must be one of {OUT_MESSAGES}, "
-                              f"got {self.message!r}")
-        if self.odometry_frame not in ODOMETRY_FRAMES:
-            raise ConfigError(f"mavlink odometry_frame must be one of {tuple(ODOMETRY_FRAMES)}, "
-                              f"got {self.odometry_frame!r}")
-        if self.imu_source not in IMU_SOURCES:
-            raise ConfigError(f"mavlink imu_source must be one of {tuple(IMU_SOURCES)}, "
-                              f"got {self.imu_source!r}")
-        if self.pose_source not in POSE_SOURCES:
-            raise ConfigError(f"mavlink pose_source must be one of {tuple(POSE_SOURCES)}, "
-                              f"got {self.pose_source!r}")
+        for name, choices in (("message", OUT_MESSAGES), ("odometry_frame", ODOMETRY_FRAMES),
+                              ("imu_source", IMU_SOURCES), ("pose_source", POSE_SOURCES)):
+            value = getattr(self, name)
+            if value not in choices:
+                raise ConfigError(f"mavlink {name} must be one of {tuple(choices)}, "
+                                  f"got {value!r}")
         if self.message == "gps_input" and self.origin_lla is None:
             raise ConfigError("mavlink message 'gps_input' needs origin_lla")
         for name in ("epoch_unix_s", "geoid_undulation_m"):
