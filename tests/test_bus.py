@@ -39,22 +39,15 @@ from swarm_relnav.bus import (
 )
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.wire import MalformedError, RelativeFix, encode, to_dict
-from tests.conftest import free_tcp_port
+from tests.conftest import free_tcp_port, wait_until
 from tests.test_wire import make_fix, make_health, make_scan, make_state
-
-
-def wait_for(pred, timeout_s: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.01)
 
 
 def wait_matched(session: zenoh.Session, key: str) -> None:
     """Until a subscriber somewhere matches ``key`` (so nothing published is lost to startup)."""
     pub = session.declare_publisher(key)
     try:
-        wait_for(lambda: pub.matching_status.matching)
+        wait_until(lambda: pub.matching_status.matching, 5.0, "pub.matching_status.matching")
     finally:
         pub.undeclare()
 
@@ -196,7 +189,7 @@ def test_uav_gets_own_and_unknown_fixes_only(peer_buses):
              for i, t in enumerate(["uav2", "uav1", "unknown", "uav3"])]
     for f in fixes:
         a.publish_fix(f)
-    wait_for(lambda: sub.delivered >= 2)
+    wait_until(lambda: sub.delivered >= 2, 5.0, "sub.delivered >= 2")
     time.sleep(0.2)
     assert sorted(r.msg.target for r in sub.drain()) == ["uav1", "unknown"]
 
@@ -213,7 +206,8 @@ def test_all_message_types_qos_and_encoding(peer_buses):
         sent = [a.publish_fix(msgs[0]), a.publish_state(msgs[1]), a.publish_scan(msgs[2]),
                 a.publish_health(msgs[3])]
         assert [key_of(m) for m in sent] == [key_of(m) for m in msgs]
-        wait_for(lambda: len(samples) == 4 and sub.delivered == 4)
+        wait_until(lambda: len(samples) == 4 and sub.delivered == 4, 5.0,
+                   "len(samples) == 4 and sub.delivered == 4")
     finally:
         raw.undeclare()
     got = {type(r.msg): r.msg for r in sub.drain()}
@@ -244,7 +238,7 @@ def test_publish_numbers_each_key_from_zero(peer_buses):
             a.publish_state(make_state(seq=9)), a.publish_state(make_state(src="uav2", seq=9)),
             a.publish_state(make_state(seq=0))]
     assert [m.seq for m in sent] == [0, 0, 1, 0, 2]
-    wait_for(lambda: sub.delivered == 5)
+    wait_until(lambda: sub.delivered == 5, 5.0, "sub.delivered == 5")
     assert all(r.seq_status in ("first", "ok") for r in sub.drain())
     assert b.counters().lost == 0
 
@@ -256,7 +250,7 @@ def test_sequence_gaps_duplicates_and_reorder_are_counted(peer_buses):
     wait_matched(a.session, state_key("uav1"))
     for seq in (0, 1, 4, 4, 2, 5):
         a.session.put(state_key("uav1"), encode(make_state(seq=seq)))
-    wait_for(lambda: sub.delivered == 6)
+    wait_until(lambda: sub.delivered == 6, 5.0, "sub.delivered == 6")
     assert [(r.seq_status, r.lost) for r in sub.drain()] == [
         ("first", 0), ("ok", 0), ("gap", 2), ("duplicate", 0), ("out_of_order", 0), ("ok", 0)]
     c = b.counters()
@@ -274,7 +268,7 @@ def test_decode_errors_and_key_mismatch_become_records(peer_buses):
     d["v"] = 2
     a.session.put(key, msgpack.packb(d))
     a.session.put(key, encode(make_state()))
-    wait_for(lambda: sub.decode_errors == 4)
+    wait_until(lambda: sub.decode_errors == 4, 5.0, "sub.decode_errors == 4")
     recs = sub.drain()
     assert [type(r.error).__name__ for r in recs] == [
         "MalformedError", "KeyMismatchError", "VersionError", "MessageTypeError"]
@@ -291,7 +285,7 @@ def test_full_queue_drops_oldest_and_counts(peer_buses):
     for _ in range(10):
         a.publish_health(make_health(src="ugv1"))  # other key: not delivered here
         a.publish(make_scan())
-    wait_for(lambda: sub.delivered == 10)
+    wait_until(lambda: sub.delivered == 10, 5.0, "sub.delivered == 10")
     assert [r.msg.seq for r in sub.drain()] == [7, 8, 9]
     assert sub.dropped == 7 and b.counters().queue_dropped == 7
 
@@ -312,7 +306,7 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
         assert sub.get(timeout=0.01) is None
         for _ in range(1, 6):
             a.publish_state(make_state())
-        wait_for(lambda: len(samples) == 6)
+        wait_until(lambda: len(samples) == 6, 5.0, "len(samples) == 6")
         time.sleep(0.2)
         assert sub.delivered == 1                     # decoded only when drained
         assert not any(s.express for s in samples)
@@ -334,7 +328,7 @@ def test_late_subscriber_starts_clean(peer_buses):
     wait_matched(a.session, state_key("uav1"))
     a.publish_state(make_state())
     a.publish_state(make_state())
-    wait_for(lambda: sub.delivered == 2)
+    wait_until(lambda: sub.delivered == 2, 5.0, "sub.delivered == 2")
     assert [(r.msg.seq, r.seq_status, r.lost) for r in sub.drain()] == [
         (5, "first", 0), (6, "ok", 0)]
     assert b.counters().lost == 0
@@ -384,7 +378,8 @@ def test_drain_all_empties_every_subscription(peer_buses):
         wait_matched(a.session, key_of(m))
     a.publish_fix(make_fix())
     a.publish_state(make_state())
-    wait_for(lambda: fixes.delivered == 1 and states.delivered == 1)
+    wait_until(lambda: fixes.delivered == 1 and states.delivered == 1, 5.0,
+               "fixes.delivered == 1 and states.delivered == 1")
     assert sorted(type(r.msg).__name__ for r in b.drain_all()) == ["NavState", "RelativeFix"]
     assert b.drain_all() == [] and fixes.drain() == [] and states.drain() == []
 
@@ -398,7 +393,7 @@ def test_link_probes_hear_the_other_sessions_only(peer_buses):
         pa.send()
         pb.send()
         return pa.heard() == {"pb"} and pb.heard() == {"pa"}
-    wait_for(heard_both)
+    wait_until(heard_both, 5.0, "heard_both")
     pa.close()
     pa.close()
 

@@ -8,7 +8,6 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +30,7 @@ from swarm_relnav.errors import ConfigError
 from swarm_relnav.sim.campaign_plots import nees_band
 from swarm_relnav.sim.metrics import UavMetrics, reproducible_view
 from tests.campaign_runs import fake_run, flaky_real_run
+from tests.conftest import wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -251,14 +251,6 @@ def test_a_failing_real_run_is_recorded_while_the_others_finish(tmp_path):
     assert _metrics(res, plan.tasks[3])["uavs"]["uav1"]["samples"] > 0
 
 
-def _wait_for(predicate, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.05)
-
-
 @pytest.mark.slow
 @pytest.mark.processes
 def test_sigint_stops_cleanly_and_the_same_command_resumes(tmp_path):
@@ -268,7 +260,7 @@ def test_sigint_stops_cleanly_and_the_same_command_resumes(tmp_path):
     with (tmp_path / "log1").open("w") as log:
         proc = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
         try:
-            _wait_for(lambda: list(out.glob("runs/*/run.json")), 120.0, "a finished run")
+            wait_until(lambda: list(out.glob("runs/*/run.json")), 120.0, "a finished run")
             proc.send_signal(signal.SIGINT)
             assert proc.wait(timeout=60) == 130, (tmp_path / "log1").read_text()
         finally:

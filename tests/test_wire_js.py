@@ -13,7 +13,6 @@ import queue
 import shutil
 import struct
 import subprocess
-import time
 from pathlib import Path
 
 import msgpack
@@ -24,7 +23,7 @@ import zenoh
 from swarm_relnav.aiding import AidingConfig, AidingManager
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.wire import RelativeFix, decode
-from tests.conftest import free_tcp_port
+from tests.conftest import free_tcp_port, wait_until
 
 JS = Path(__file__).parent / "js"
 G_M_S2 = 9.81
@@ -81,14 +80,6 @@ def _session(mode: str, *, listen: str | None = None, connect: str | None = None
     return zenoh.open(conf)
 
 
-def _wait(predicate, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.005)
-
-
 def test_js_encoded_fixes_through_a_router_are_fused_by_a_uav() -> None:
     """A hovering UAV, its filter started 0.3 m off, fuses a JavaScript camera's fixes."""
     true_p_n = (2.0, 1.0, -5.0)
@@ -101,10 +92,10 @@ def test_js_encoded_fixes_through_a_router_are_fused_by_a_uav() -> None:
             _session("client", connect=endpoint) as js_side:
         sub = uav_side.declare_subscriber(key, lambda s: inbox.put(bytes(s.payload)))
         pub = js_side.declare_publisher(key)
-        _wait(lambda: pub.matching_status.matching, 10.0, "the UAV's subscriber to match")
+        wait_until(lambda: pub.matching_status.matching, 10.0, "the UAV's subscriber to match")
         for raw in payloads:
             pub.put(raw)
-        _wait(lambda: inbox.qsize() == len(payloads), 10.0, "every fix to arrive")
+        wait_until(lambda: inbox.qsize() == len(payloads), 10.0, "every fix to arrive")
         sub.undeclare()
     received = [inbox.get_nowait() for _ in payloads]
     assert received == payloads            # the encoder's bytes, unchanged
