@@ -1,4 +1,4 @@
-"""Numerical health (issue 9, item 6): an hour of flight, NaN and singular inputs.
+"""Numerical health: an hour of flight, NaN and singular inputs.
 
 The filter's P must stay symmetric positive definite, its quaternion unit and
 every number finite; a NaN IMU sample is refused (`InputError`) and a fix with a
@@ -180,7 +180,7 @@ def test_any_wire_valid_fix_keeps_the_filter_healthy(cov, dp, dt, seq):
 def test_swarm_large_keeps_every_filter_healthy():
     """The whole swarm_large scenario, every UAV's filter checked each 10 s of flight.
 
-    CI flies 60 s; ``RELNAV_HEALTH_S=3600`` flies the simulated hour of issue 9
+    CI flies 60 s; ``RELNAV_HEALTH_S=3600`` flies a simulated hour
     (the figures in docs/reliability.md come from that run).
     """
     import os
