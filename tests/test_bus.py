@@ -39,38 +39,17 @@ from swarm_relnav.bus import (
 )
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.wire import MalformedError, RelativeFix, encode, to_dict
-from tests.conftest import free_tcp_port
+from tests.conftest import free_tcp_port, wait_until
 from tests.test_wire import make_fix, make_health, make_scan, make_state
-
-
-def wait_for(pred, timeout_s: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.01)
 
 
 def wait_matched(session: zenoh.Session, key: str) -> None:
     """Until a subscriber somewhere matches ``key`` (so nothing published is lost to startup)."""
     pub = session.declare_publisher(key)
     try:
-        wait_for(lambda: pub.matching_status.matching)
+        wait_until(lambda: pub.matching_status.matching, 5.0, "pub.matching_status.matching")
     finally:
         pub.undeclare()
-
-
-@pytest.fixture
-def peers():
-    """Two peer buses: a listens on a loopback port, b connects to it."""
-    port = free_tcp_port()
-    a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{port}"]))
-    b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{port}"],
-                                    listen=[f"tcp/127.0.0.1:{free_tcp_port()}"]))
-    try:
-        yield a, b
-    finally:
-        b.close()
-        a.close()
 
 
 # --- keys -------------------------------------------------------------------------
@@ -187,8 +166,8 @@ def test_seq_tracker_statuses():
 
 # --- live sessions ------------------------------------------------------------------
 
-def test_peer_to_peer_fix(peers):
-    a, b = peers
+def test_peer_to_peer_fix(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     key = fix_key("laser", "ugv1", "uav1")
     wait_matched(a.session, key)
@@ -201,8 +180,8 @@ def test_peer_to_peer_fix(peers):
     assert a.counters().published == 1 and b.counters().delivered == 1
 
 
-def test_uav_gets_own_and_unknown_fixes_only(peers):
-    a, b = peers
+def test_uav_gets_own_and_unknown_fixes_only(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     for target in ("uav1", "unknown"):
         wait_matched(a.session, fix_key("radio", "anchors1", target))
@@ -210,13 +189,13 @@ def test_uav_gets_own_and_unknown_fixes_only(peers):
              for i, t in enumerate(["uav2", "uav1", "unknown", "uav3"])]
     for f in fixes:
         a.publish_fix(f)
-    wait_for(lambda: sub.delivered >= 2)
+    wait_until(lambda: sub.delivered >= 2, 5.0, "sub.delivered >= 2")
     time.sleep(0.2)
     assert sorted(r.msg.target for r in sub.drain()) == ["uav1", "unknown"]
 
 
-def test_all_message_types_qos_and_encoding(peers):
-    a, b = peers
+def test_all_message_types_qos_and_encoding(peer_buses):
+    a, b = peer_buses
     samples = []
     raw = b.session.declare_subscriber("relnav/**", samples.append)
     try:
@@ -227,7 +206,8 @@ def test_all_message_types_qos_and_encoding(peers):
         sent = [a.publish_fix(msgs[0]), a.publish_state(msgs[1]), a.publish_scan(msgs[2]),
                 a.publish_health(msgs[3])]
         assert [key_of(m) for m in sent] == [key_of(m) for m in msgs]
-        wait_for(lambda: len(samples) == 4 and sub.delivered == 4)
+        wait_until(lambda: len(samples) == 4 and sub.delivered == 4, 5.0,
+                   "len(samples) == 4 and sub.delivered == 4")
     finally:
         raw.undeclare()
     got = {type(r.msg): r.msg for r in sub.drain()}
@@ -243,14 +223,14 @@ def test_all_message_types_qos_and_encoding(peers):
     assert by_key[key_of(msgs[1])].congestion_control == zenoh.CongestionControl.DROP
 
 
-def test_publish_helpers_check_type(peers):
-    a, _ = peers
+def test_publish_helpers_check_type(peer_buses):
+    a, _ = peer_buses
     with pytest.raises(TypeError):
         a.publish_fix(make_state())
 
 
-def test_publish_numbers_each_key_from_zero(peers):
-    a, b = peers
+def test_publish_numbers_each_key_from_zero(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe("relnav/default/**")
     for m in (make_state(), make_health()):
         wait_matched(a.session, key_of(m))
@@ -258,27 +238,27 @@ def test_publish_numbers_each_key_from_zero(peers):
             a.publish_state(make_state(seq=9)), a.publish_state(make_state(src="uav2", seq=9)),
             a.publish_state(make_state(seq=0))]
     assert [m.seq for m in sent] == [0, 0, 1, 0, 2]
-    wait_for(lambda: sub.delivered == 5)
+    wait_until(lambda: sub.delivered == 5, 5.0, "sub.delivered == 5")
     assert all(r.seq_status in ("first", "ok") for r in sub.drain())
     assert b.counters().lost == 0
 
 
-def test_sequence_gaps_duplicates_and_reorder_are_counted(peers):
+def test_sequence_gaps_duplicates_and_reorder_are_counted(peer_buses):
     # A sender that numbers its own messages (a raw Zenoh peer) skips, repeats and reorders.
-    a, b = peers
+    a, b = peer_buses
     sub = b.subscribe(state_key("uav1"))
     wait_matched(a.session, state_key("uav1"))
     for seq in (0, 1, 4, 4, 2, 5):
         a.session.put(state_key("uav1"), encode(make_state(seq=seq)))
-    wait_for(lambda: sub.delivered == 6)
+    wait_until(lambda: sub.delivered == 6, 5.0, "sub.delivered == 6")
     assert [(r.seq_status, r.lost) for r in sub.drain()] == [
         ("first", 0), ("ok", 0), ("gap", 2), ("duplicate", 0), ("out_of_order", 0), ("ok", 0)]
     c = b.counters()
     assert (c.lost, c.duplicates, c.out_of_order, c.dropped) == (2, 1, 1, 2)
 
 
-def test_decode_errors_and_key_mismatch_become_records(peers):
-    a, b = peers
+def test_decode_errors_and_key_mismatch_become_records(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     key = fix_key("laser", "ugv1", "uav1")
     wait_matched(a.session, key)
@@ -288,7 +268,7 @@ def test_decode_errors_and_key_mismatch_become_records(peers):
     d["v"] = 2
     a.session.put(key, msgpack.packb(d))
     a.session.put(key, encode(make_state()))
-    wait_for(lambda: sub.decode_errors == 4)
+    wait_until(lambda: sub.decode_errors == 4, 5.0, "sub.decode_errors == 4")
     recs = sub.drain()
     assert [type(r.error).__name__ for r in recs] == [
         "MalformedError", "KeyMismatchError", "VersionError", "MessageTypeError"]
@@ -298,14 +278,14 @@ def test_decode_errors_and_key_mismatch_become_records(peers):
                                       "decode_errors": 4}
 
 
-def test_full_queue_drops_oldest_and_counts(peers):
-    a, b = peers
+def test_full_queue_drops_oldest_and_counts(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe(scan_key("ugv1"), maxlen=3)
     wait_matched(a.session, scan_key("ugv1"))
     for _ in range(10):
         a.publish_health(make_health(src="ugv1"))  # other key: not delivered here
         a.publish(make_scan())
-    wait_for(lambda: sub.delivered == 10)
+    wait_until(lambda: sub.delivered == 10, 5.0, "sub.delivered == 10")
     assert [r.msg.seq for r in sub.drain()] == [7, 8, 9]
     assert sub.dropped == 7 and b.counters().queue_dropped == 7
 
@@ -326,7 +306,7 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
         assert sub.get(timeout=0.01) is None
         for _ in range(1, 6):
             a.publish_state(make_state())
-        wait_for(lambda: len(samples) == 6)
+        wait_until(lambda: len(samples) == 6, 5.0, "len(samples) == 6")
         time.sleep(0.2)
         assert sub.delivered == 1                     # decoded only when drained
         assert not any(s.express for s in samples)
@@ -340,22 +320,22 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
         a.close()
 
 
-def test_late_subscriber_starts_clean(peers):
-    a, b = peers
+def test_late_subscriber_starts_clean(peer_buses):
+    a, b = peer_buses
     for _ in range(5):
         a.publish_state(make_state())
     sub = b.subscribe(state_key("uav1"))
     wait_matched(a.session, state_key("uav1"))
     a.publish_state(make_state())
     a.publish_state(make_state())
-    wait_for(lambda: sub.delivered == 2)
+    wait_until(lambda: sub.delivered == 2, 5.0, "sub.delivered == 2")
     assert [(r.msg.seq, r.seq_status, r.lost) for r in sub.drain()] == [
         (5, "first", 0), (6, "ok", 0)]
     assert b.counters().lost == 0
 
 
-def test_liveliness_join_initial_get_and_leave(peers):
-    a, b = peers
+def test_liveliness_join_initial_get_and_leave(peer_buses):
+    a, b = peer_buses
     a.declare_alive("ugv", "ugv1")
     watcher = b.watch_alive()
     ev = watcher.get(timeout=5)  # token existed before the watcher: found by the initial get
@@ -370,8 +350,8 @@ def test_liveliness_join_initial_get_and_leave(peers):
     assert watcher.get(timeout=0.2) is None
 
 
-def test_role_filtered_watcher(peers):
-    a, b = peers
+def test_role_filtered_watcher(peer_buses):
+    a, b = peer_buses
     watcher = b.watch_alive("uav")
     a.declare_alive("ugv", "ugv1")
     a.declare_alive("uav", "uav2")
@@ -391,20 +371,21 @@ def test_receive_clock_is_the_bus_clock():
     assert rec.t_rx == 42.0 and isinstance(rec.msg, RelativeFix)
 
 
-def test_drain_all_empties_every_subscription(peers):
-    a, b = peers
+def test_drain_all_empties_every_subscription(peer_buses):
+    a, b = peer_buses
     fixes, states = b.subscribe_fixes("uav1"), b.subscribe(state_key("uav1"))
     for m in (make_fix(), make_state()):
         wait_matched(a.session, key_of(m))
     a.publish_fix(make_fix())
     a.publish_state(make_state())
-    wait_for(lambda: fixes.delivered == 1 and states.delivered == 1)
+    wait_until(lambda: fixes.delivered == 1 and states.delivered == 1, 5.0,
+               "fixes.delivered == 1 and states.delivered == 1")
     assert sorted(type(r.msg).__name__ for r in b.drain_all()) == ["NavState", "RelativeFix"]
     assert b.drain_all() == [] and fixes.drain() == [] and states.drain() == []
 
 
-def test_link_probes_hear_the_other_sessions_only(peers):
-    a, b = peers
+def test_link_probes_hear_the_other_sessions_only(peer_buses):
+    a, b = peer_buses
     pa, pb = a.probe("pa"), b.probe("pb")
     wait_matched(a.session, probe_key("pa"))
 
@@ -412,13 +393,13 @@ def test_link_probes_hear_the_other_sessions_only(peers):
         pa.send()
         pb.send()
         return pa.heard() == {"pb"} and pb.heard() == {"pa"}
-    wait_for(heard_both)
+    wait_until(heard_both, 5.0, "heard_both")
     pa.close()
     pa.close()
 
 
-def test_subscription_matches_its_key_expressions(peers):
-    _, b = peers
+def test_subscription_matches_its_key_expressions(peer_buses):
+    _, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     assert sub.matches(fix_key("laser", "ugv1", "uav1"))
     assert sub.matches(fix_key("radio", "a", "unknown"))
@@ -435,8 +416,8 @@ def test_bad_keyexpr_and_swarm():
             bus.subscribe("a//b")
 
 
-def test_cov_arrays_survive_transport(peers):
-    a, b = peers
+def test_cov_arrays_survive_transport(peer_buses):
+    a, b = peer_buses
     sub = b.subscribe_fixes("uav1")
     wait_matched(a.session, key_of(make_fix()))
     cov = np.array([[0.04, 0.01, 0.0], [0.01, 0.05, 0.002], [0.0, 0.002, 0.09]])
