@@ -1,8 +1,10 @@
 """The ``swarm-relnav`` command line (DESIGN.md section 5.1).
 
-Subcommands live in `agents.commands`, one module each. A user mistake (a
-`swarm_relnav.errors.RelnavError`, a missing file) ends the command with one
-line on stderr and exit status 2, never a traceback.
+Subcommands live in `agents.commands`, one module each. A user mistake (a bad
+option, a `swarm_relnav.errors.RelnavError`, a file that cannot be read or
+written) ends the command with one line on stderr and exit status 2, never a
+traceback. A library's detail that does not fit that line (Zenoh's Rust
+source locations, a parser's dump) is logged at ``--log-level DEBUG``.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import pkgutil
 import sys
 from collections.abc import Sequence
 
-from swarm_relnav.errors import RelnavError
+from swarm_relnav.errors import RelnavError, one_line
 
 from . import commands
 
@@ -30,8 +32,15 @@ def _command_modules() -> list:
     return sorted(mods, key=lambda m: m.NAME)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An `argparse.ArgumentParser` whose errors are one line, exit 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="swarm-relnav",
         description="Relative navigation for GNSS-denied UAV/UGV swarms.",
     )
@@ -47,22 +56,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _fail(command: str, message: str, detail: str | None = None) -> int:
+    line = one_line(message)
+    if detail is not None and one_line(detail) != line or line != message:
+        log.debug("%s: %s", command, detail or message)
+    print(f"swarm-relnav {command}: error: {line}", file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:          # --help, or a usage error already printed
+        return exc.code if isinstance(exc.code, int) else 2
+    logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s",
+                        force=True)
     try:
         return int(args._run(args) or 0)
     except RelnavError as exc:
-        print(f"swarm-relnav {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(args.command, str(exc))
+    except IsADirectoryError as exc:
+        return _fail(args.command, f"{exc.filename}: is a folder, not a file")
     except FileNotFoundError as exc:
-        print(f"swarm-relnav {args.command}: error: no such file: {exc.filename}", file=sys.stderr)
-        return 2
+        return _fail(args.command, f"no such file or folder: {exc.filename}")
     except OSError as exc:
-        print(f"swarm-relnav {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}",
-              file=sys.stderr)
-        return 2
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(args.command, f"{where}{exc.strerror or exc}")
     except KeyboardInterrupt:
         return 130
 

@@ -1,14 +1,17 @@
-"""A one-line progress bar on stderr for simulation runs: sim time, percent, speed, ETA."""
+"""One-line progress on stderr: a bar for simulation runs (sim time, percent, speed, ETA)
+and, for work of unknown length after the run (drawing the plots), its name and the
+seconds it has taken so far."""
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from typing import TextIO
 
 from swarm_relnav.errors import InputError
 
-__all__ = ["Progress", "MIN_REDRAW_S", "SHOW_AFTER_S"]
+__all__ = ["Progress", "Activity", "MIN_REDRAW_S", "SHOW_AFTER_S"]
 
 #: Minimum wall time between two redraws, s (at most 10 Hz).
 MIN_REDRAW_S = 0.1
@@ -84,8 +87,60 @@ class Progress:
             self._stream.flush()
             self._drawn = False
 
+    @staticmethod
+    def activity(label: str, enabled: bool | None = None,
+                 stream: TextIO | None = None) -> Activity:
+        """An `Activity` line for ``label`` (e.g. ``"drawing the plots"``)."""
+        return Activity(label, enabled, stream)
+
     def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Activity:
+    """``LABEL ... N s`` on one line, redrawn each second while the work runs, then
+    ``LABEL: done in N.N s``.
+
+    Parameters
+    ----------
+    label : what is being done.
+    enabled : True or False to force; None (default) draws only when ``stream`` is a terminal.
+    stream : where to draw (default ``sys.stderr``).
+    clock : wall clock in s (default ``time.monotonic``).
+    """
+
+    def __init__(self, label: str, enabled: bool | None = None, stream: TextIO | None = None,
+                 clock=time.monotonic) -> None:
+        self.label = label
+        self._stream = sys.stderr if stream is None else stream
+        self.enabled = self._stream.isatty() if enabled is None else bool(enabled)
+        self._clock = clock
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t0 = 0.0
+
+    def _draw(self, text: str) -> None:
+        self._stream.write("\r" + text)
+        self._stream.flush()
+
+    def _redraw(self) -> None:
+        while not self._done.wait(1.0):
+            self._draw(f"{self.label} ... {self._clock() - self._t0:.0f} s")
+
+    def __enter__(self) -> Activity:
+        self._t0 = self._clock()
+        if self.enabled:
+            self._draw(f"{self.label} ...")
+            self._thread = threading.Thread(target=self._redraw, name="progress", daemon=True)
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join()
+        if self.enabled:
+            self._draw(f"{self.label}: done in {self._clock() - self._t0:.1f} s\n")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import socket
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -241,11 +242,13 @@ class SwarmRunner:
             o.uav_sample(agent, t, p_true, nees)
 
     # ------------------------------------------------------------- run
-    def run(self) -> RunResult:
-        """Set up, step to the end, and return the metrics.
+    def run(self, stop: threading.Event | None = None) -> RunResult:
+        """Set up, step to the end (or until ``stop`` is set), and return the metrics.
 
         ``wall_s`` counts the stepping only; opening the sessions and the
-        handshake (``setup_s``, also reported) do not grow with the run.
+        handshake (``setup_s``, also reported) do not grow with the run. A run
+        that ``stop`` ended early has ``sim_duration_s`` the time it reached,
+        ``"partial": true`` and ``planned_duration_s``.
         """
         setup0 = time.perf_counter()
         try:
@@ -254,7 +257,10 @@ class SwarmRunner:
             self.setup_s = time.perf_counter() - setup0
             wall0 = time.perf_counter()
             steps = int(round(self.sc.duration_s / self.sc.step_s))
+            t_reached = 0.0
             for k in range(1, steps + 1):
+                if stop is not None and stop.is_set():
+                    break
                 t = k * self.sc.step_s
                 for o in self.observers:
                     o.begin_step(t)
@@ -268,15 +274,18 @@ class SwarmRunner:
                     for o in self.observers:
                         o.fusions(u)
                 self._barrier()
+                t_reached = t
                 if self.progress is not None:
                     self.progress.update(t)
+            else:
+                t_reached = self.sc.duration_s
             wall = time.perf_counter() - wall0
-            doc = self._metrics(wall)
+            doc = self._metrics(wall, t_reached)
         finally:
             self.close()
         return RunResult(doc, self.out_dir, wall)
 
-    def _metrics(self, wall_s: float) -> dict:
+    def _metrics(self, wall_s: float, t_reached_s: float) -> dict:
         for u in self.phase_b:
             u.count_into(self.uav_metrics[u.id])
         published = sum(b.counters().published for b in self.buses)
@@ -285,9 +294,12 @@ class SwarmRunner:
                "dropped": sum(x.dropped for x in c) + self.barrier_misses,
                "decode_errors": sum(x.decode_errors for x in c),
                "latency_p50_ms": self.latency.p50_ms(), "latency_p99_ms": self.latency.p99_ms()}
-        doc = build_metrics(self.sc.name, self.seed, self.sc.duration_s, wall_s,
+        doc = build_metrics(self.sc.name, self.seed, t_reached_s, wall_s,
                             self.uav_metrics, self.ugv_metrics, bus)
         doc["setup_s"] = round(self.setup_s, 3)
+        if t_reached_s < self.sc.duration_s:
+            doc["partial"] = True
+            doc["planned_duration_s"] = self.sc.duration_s
         return doc
 
     def close(self) -> None:

@@ -185,8 +185,8 @@ class RadioSpec:
 
 @dataclass(frozen=True)
 class _Head:
-    duration_s: float = param(above=0.0)     # total simulated time
-    name: str = ""
+    duration_s: float = param(above=0.0, max_value=7 * 24 * 3600.0)   # total simulated time
+    name: str = param("", agent_id=True)     # it names the run's folder
     description: str = ""
     nominal_duration_s: float = param(0.0, min_value=0.0)   # trajectories; 0 = duration_s
     step_s: float = param(0.025, above=0.0)
@@ -249,6 +249,9 @@ def resolve_scenario(name_or_path: str) -> Path:
         with resources.as_file(ref) as p:
             return Path(p)
     path = Path(name_or_path)
+    if path.is_dir():
+        raise ConfigError(f"scenario {name_or_path}: is a folder; give a scenario file (.toml) "
+                          "or a built-in name")
     if not path.is_file():
         raise ConfigError(f"no scenario named {name_or_path!r}: not a built-in "
                           f"({', '.join(BUILTIN)}) and no such file")

@@ -16,6 +16,8 @@ block, a UGV's ``ugvs`` block, and the bus counters of its session; and it
 streams its own rows of the sim's trace (`swarm_relnav.sim.trace`) into
 ``DIR/trace-ID/``, flushed when the run ends, at ``duration_s`` or on
 SIGINT/SIGTERM alike, and ``DIR/scenario.resolved.toml``, the scenario the run used.
+Given ``--connect`` endpoints none of which it reaches within ``--connect-timeout``,
+it says so and exits 2 instead of running the scenario alone.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from agents.zenoh_args import add_zenoh_arguments, config_from_args
+from agents.zenoh_args import add_zenoh_arguments, config_from_args, wait_connected
 from swarm_relnav.bus import RelnavBus
 from swarm_relnav.ekf import EkfConfig
 from swarm_relnav.errors import ConfigError
@@ -42,6 +44,7 @@ from swarm_relnav.sim.metrics import (
 )
 from swarm_relnav.sim.trace import TraceWriter
 
+from .. import arguments
 from ..beacon import BeaconAgent
 from ..overrides import overrides_from_args
 from ..realtime import LoopStats, RealtimeLoop, SwarmClock, agree_epoch
@@ -83,7 +86,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "a run must give the same (checked when it joins); repeatable")
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="swarm seconds per wall second (default 1: real time)")
-    p.add_argument("--seed", type=int, help="random seed (default: the scenario's); "
+    p.add_argument("--seed", type=arguments.seed, help="random seed (default: the scenario's); "
                    "the same in every process of a run")
     p.add_argument("--epoch", type=float, metavar="UNIX_S",
                    help="UNIX time of swarm t=0 (default: adopt the one announced on Zenoh, "
@@ -94,7 +97,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR", help="write DIR/metrics-ID.json at the end and "
                    "the agent's trace into DIR/trace-ID/")
     viz.add_arguments(p, live=False)
-    add_zenoh_arguments(p)
+    add_zenoh_arguments(p, connect_timeout=True)
     g = p.add_argument_group("mavlink (uav only)")
     g.add_argument("--mavlink", metavar="URL",
                    help="send HEARTBEAT and ODOMETRY (30 Hz) to an autopilot, "
@@ -295,6 +298,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         world = World(sc, seed)
         bus = RelnavBus.open(conf, sc.swarm)
+        if not wait_connected(bus.session, args, stop):
+            print(f"agent {args.id} stopped before it reached a peer", flush=True)
+            return 0
         agreed = agree_epoch(bus.session, sc.swarm, args.id, given=args.epoch,
                              start_in_s=args.start_in, stop=stop,
                              scenario_sha256=scenario_digest(sc))

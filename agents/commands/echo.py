@@ -4,6 +4,8 @@ Each line is the message's wire map (docs/transport.md) with ``"key"`` first;
 byte strings (a Scan's ``ranges_mm``) are base64 (RFC 4648, padded). A payload
 that fails decoding or validation prints ``{"error": "ErrorType: detail",
 "key": KEY}`` and echo goes on. Ctrl-C (or SIGTERM) ends it with status 0.
+With ``--connect`` endpoints none of which answers within ``--connect-timeout``
+it says so and exits 2.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import signal
 import sys
 import threading
 
-from agents.zenoh_args import add_zenoh_arguments, config_from_args
+from agents.zenoh_args import add_zenoh_arguments, config_from_args, wait_connected
 from swarm_relnav.bus import Received, RelnavBus
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.wire import to_dict
@@ -30,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="Zenoh key expression to subscribe to (default relnav/**)")
     p.add_argument("--count", type=int, metavar="N",
                    help="exit after N lines (default: run until Ctrl-C)")
-    add_zenoh_arguments(p)
+    add_zenoh_arguments(p, connect_timeout=True)
 
 
 def json_line(rec: Received) -> str:
@@ -53,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with RelnavBus.open(conf) as bus:
             sub = bus.subscribe(args.keyexpr)
+            wait_connected(bus.session, args, stop)
             while not stop.is_set():
                 rec = sub.get(timeout=0.2)
                 if rec is None:

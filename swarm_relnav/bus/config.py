@@ -10,17 +10,25 @@ accident on a shared network.
 from __future__ import annotations
 
 import json
+import logging
 import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import zenoh
 
-from swarm_relnav.errors import ConfigError
+from swarm_relnav.errors import ConfigError, one_line
 
-__all__ = ["MODES", "zenoh_config", "check_endpoint"]
+__all__ = ["MODES", "zenoh_config", "check_endpoint", "zenoh_reason"]
+
+log = logging.getLogger(__name__)
 
 MODES = ("peer", "client", "router")
+# Zenoh's serde error: JSON error: Message { msg: "...", location: Some(Location { line: 1, ...
+_SERDE_ERROR = re.compile(r'msg: "((?:[^"\\]|\\.)*)", location: Some\(Location \{ line: (\d+), '
+                          r'column: (\d+)')
+# Zenoh's JSON5 parser dump: " --> 1:9 | ... = expected boolean or null at .../lib.rs:1486."
+_JSON5_ERROR = re.compile(r"-->\s*(\d+):(\d+).*?=\s*(.+)", re.S)
 # proto/address[?metadata][#config], e.g. tcp/127.0.0.1:7447, tls/host:7447, udp/[::1]:7447
 _ENDPOINT_RE = re.compile(r"[a-z][a-z0-9-]*/[^\s/?#][^\s]*")
 
@@ -61,7 +69,9 @@ def zenoh_config(
         try:
             conf = zenoh.Config.from_file(str(path))
         except zenoh.ZError as exc:
-            raise ConfigError(f"{path}: invalid Zenoh configuration: {exc}") from None
+            log.debug("%s: Zenoh says: %s", path, exc)
+            raise ConfigError(f"{path}: invalid Zenoh configuration: {zenoh_reason(exc)}"
+                              ) from None
     else:
         conf = zenoh.Config()
     if mode is not None:
@@ -85,4 +95,18 @@ def _insert(conf: zenoh.Config, key: str, value: object, option: str) -> None:
     try:
         conf.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
-        raise ConfigError(f"{option}: {value!r} rejected by Zenoh: {exc}") from None
+        log.debug("%s: Zenoh says: %s", option, exc)
+        raise ConfigError(f"{option}: {value!r} rejected by Zenoh: {zenoh_reason(exc)}") from None
+
+
+def zenoh_reason(exc: BaseException) -> str:
+    """A Zenoh error's reason in one line: the parser's position and message, no Rust
+    source paths (the full text goes to the DEBUG log where it is caught)."""
+    text = str(exc)
+    m = _SERDE_ERROR.search(text)
+    if m is not None:
+        return f"line {m[2]}, column {m[3]}: {m[1]}"
+    m = _JSON5_ERROR.search(text)
+    if m is not None:
+        return f"line {m[1]}, column {m[2]}: {one_line(m[3])}"
+    return one_line(text)

@@ -30,6 +30,7 @@ Sequence numbers. `RelnavBus.publish` numbers every message itself: ``seq`` is
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -40,12 +41,15 @@ import zenoh
 from swarm_relnav.errors import RelnavError
 from swarm_relnav.wire import Health, Message, NavState, RelativeFix, Scan, encode
 
+from .config import zenoh_reason
 from .keys import SWARM, alive_key, fix_subscription_keys, key_of, swarm_keyexpr
 from .liveliness import LivelinessWatcher
 from .probe import LinkProbe
 from .subscription import Received, Subscription
 
 __all__ = ["ENCODING", "QOS", "UNNUMBERED", "Qos", "BusError", "BusCounters", "RelnavBus"]
+
+log = logging.getLogger(__name__)
 
 ENCODING = "application/msgpack"
 
@@ -155,7 +159,8 @@ class RelnavBus:
         try:
             session = zenoh.open(config)
         except zenoh.ZError as exc:
-            raise BusError(f"cannot open Zenoh session: {exc}") from None
+            log.debug("zenoh.open: %s", exc)
+            raise BusError(f"cannot open Zenoh session: {zenoh_reason(exc)}") from None
         return cls(session, swarm, clock=clock, owns_session=True, batch=batch, pull=pull)
 
     def __enter__(self) -> RelnavBus:
@@ -195,7 +200,7 @@ class RelnavBus:
         try:
             pub.put(payload)
         except zenoh.ZError as exc:
-            raise BusError(f"put on {key}: {exc}") from None
+            raise BusError(f"put on {key}: {zenoh_reason(exc)}") from None
         with self._lock:
             self.published += 1
         return sent
