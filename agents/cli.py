@@ -56,6 +56,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def synopsis(width: int = 100) -> str:
+    """Every command's usage, wrapped at ``width`` columns: the README's "Command line"
+    block (tests/test_cli_synopsis.py compares the two)."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    blocks = [f"{parser.prog} [--log-level {{DEBUG,INFO,WARNING,ERROR}}] COMMAND ..."]
+    for p in sub.choices.values():
+        fmt = argparse.HelpFormatter(p.prog, width=width)
+        fmt.add_usage(None, [a for a in p._actions if "-h" not in a.option_strings],
+                      p._mutually_exclusive_groups, prefix="")
+        blocks.append(fmt.format_help().strip("\n"))
+    return "\n".join(blocks)
+
+
 def _fail(command: str, message: str, detail: str | None = None) -> int:
     line = one_line(message)
     if detail is not None and one_line(detail) != line or line != message:

@@ -100,9 +100,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(p, connect_timeout=True)
     g = p.add_argument_group("mavlink (uav only)")
     g.add_argument("--mavlink", metavar="URL",
-                   help="send HEARTBEAT and ODOMETRY (30 Hz) to an autopilot, "
-                        "e.g. udpout:127.0.0.1:14550; replaces the url of the scenario's "
-                        "[uav.mavlink] table, whose other keys still apply")
+                   help="send HEARTBEAT and ODOMETRY (30 Hz) to an autopilot, e.g. "
+                        "udpin:0.0.0.0:14540 (where PX4's offboard link sends; ArduPilot SITL: "
+                        "tcp:127.0.0.1:5760; see docs/mavlink.md); replaces the url of the "
+                        "scenario's [uav.mavlink] table, whose other keys still apply")
     g.add_argument("--mavlink-system-id", type=int, metavar="N",
                    help="MAVLink system id: the vehicle's own (default: [uav.mavlink] "
                         "system_id, else 1)")
