@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import re
 
-from agents.cli import synopsis
 from conftest import REPO
+
+from agents.cli import synopsis
 
 
 def test_readme_synopsis_is_generated_from_the_parser():
