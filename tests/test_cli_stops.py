@@ -114,3 +114,18 @@ def test_a_stopped_sim_keeps_what_ran(sig, tmp_path):
     t_last = float(rows[-1].split(",")[0])
     assert abs(t_last - doc["sim_duration_s"]) < 1.0
     assert list(out.glob("*.png")), sorted(p.name for p in out.iterdir())
+
+
+@pytest.mark.processes
+def test_a_sim_stopped_while_it_sets_up_still_reports(tmp_path):
+    """Given SIGINT as soon as sim has printed its first line (sessions still opening),
+    then it still writes metrics.json marked partial at t = 0 and exits 130."""
+    out = tmp_path / "out"
+    with ChildProcess([*AGENTS, "sim", "--out", str(out), "--no-plots"], cwd=tmp_path) as proc:
+        proc.expect(r"^swarm-relnav sim: ")
+        proc.send_signal(signal.SIGINT)
+        lines = proc.rest(60.0)
+        assert proc.wait(10.0) == 130, proc.stderr_tail()
+    assert any("stopped by SIGINT" in line for line in lines), lines
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["partial"] is True and doc["sim_duration_s"] < doc["planned_duration_s"]

@@ -63,8 +63,6 @@ def run(args: argparse.Namespace) -> int:
     default = args.out is None
     out = Path("swarm-relnav-out") / f"{sc.name}-seed{seed}" if default else Path(args.out)
     arguments.prepare_out_dir(out, "--out", default=default, force=args.force)
-    resolved = write_resolved_scenario(replace(sc, seed=seed), out)
-    print(f"swarm-relnav sim: {sc.name} (seed {seed}, {sc.duration_s:g} s simulated) -> {out}/")
     stop = threading.Event()
     got: list[int] = []
 
@@ -74,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        resolved = write_resolved_scenario(replace(sc, seed=seed), out)
+        print(f"swarm-relnav sim: {sc.name} (seed {seed}, {sc.duration_s:g} s simulated) "
+              f"-> {out}/", flush=True)
         with Progress(sc.duration_s) as progress, viz.open_outputs(args, sc) as views:
             runner = SwarmRunner(sc, seed, out, trace=not args.no_trace, progress=progress)
             runner.observers += views.observers(runner.world)
