@@ -7,6 +7,10 @@ swarm time by TIMESYNC and converted to SI (`swarm_relnav.mavlink.imu_in`).
 A sample stamped after ``t_end_s`` waits for the next call, so the filter
 integrates every sample once, in order; one that is not newer than its
 predecessor (a repeated or reordered datagram) is counted and skipped.
+
+An autopilot that sends nothing in the first `FIRST_SAMPLE_S` of swarm time after
+the first call ends the agent with `NoImuError` (the link or the autopilot's
+stream rates are wrong: running on without an IMU would only produce nulls).
 """
 
 from __future__ import annotations
@@ -16,7 +20,16 @@ from collections.abc import Iterator
 
 import numpy as np
 
-__all__ = ["MavlinkImu", "MavlinkPose"]
+from swarm_relnav.errors import RelnavError
+
+__all__ = ["FIRST_SAMPLE_S", "MavlinkImu", "MavlinkPose", "NoImuError"]
+
+#: Swarm time after the first `MavlinkImu.until` call by which a first sample must have come, s.
+FIRST_SAMPLE_S = 2.0
+
+
+class NoImuError(RelnavError):
+    """The autopilot sent no IMU sample in the first `FIRST_SAMPLE_S`."""
 
 
 class MavlinkImu:
@@ -26,12 +39,20 @@ class MavlinkImu:
         self.bridge = bridge
         self._pending: deque = deque()
         self._t_last = -np.inf
+        self._t_first_call: float | None = None
         self.samples = 0
         self.skipped = 0
 
     def until(self, t_end_s: float) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
-        """Samples with time <= ``t_end_s`` not yet returned: (t, w_ib_b, f_b)."""
+        """Samples with time <= ``t_end_s`` not yet returned: (t, w_ib_b, f_b).
+
+        Raises
+        ------
+        NoImuError
+            No sample arrived within `FIRST_SAMPLE_S` of the first call.
+        """
         self._pending.extend(self.bridge.drain_imu())
+        self._watch(t_end_s)
         while self._pending and self._pending[0].t <= t_end_s:
             s = self._pending.popleft()
             if not s.t > self._t_last:
@@ -40,6 +61,15 @@ class MavlinkImu:
             self._t_last = s.t
             self.samples += 1
             yield s.t, np.asarray(s.w_ib_b), np.asarray(s.f_b)
+
+    def _watch(self, t_end_s: float) -> None:
+        if self._t_first_call is None:
+            self._t_first_call = t_end_s
+        if (self.samples == 0 and not self._pending
+                and t_end_s - self._t_first_call > FIRST_SAMPLE_S):
+            raise NoImuError(
+                f"--imu mavlink: no IMU sample from the autopilot in {FIRST_SAMPLE_S:g} s "
+                f"on {self.bridge.config.url} (does it send HIGHRES_IMU on this link?)")
 
 
 class MavlinkPose:
