@@ -15,13 +15,11 @@ from pathlib import Path
 
 from swarm_relnav.errors import ConfigError
 
-__all__ = ["MAX_DURATION_S", "MAX_RATE_HZ", "seed", "duration_s", "timeout_s",
+__all__ = ["MAX_DURATION_S", "seed", "duration_s", "timeout_s",
            "check_out_file", "prepare_out_dir"]
 
 #: The longest simulated or wall-clock duration a command accepts, s (one week).
 MAX_DURATION_S = 7 * 24 * 3600.0
-#: The highest rate a command accepts, Hz.
-MAX_RATE_HZ = 10_000.0
 #: The largest seed: NumPy seeds are non-negative; 2**63 - 1 keeps them a TOML integer.
 _MAX_SEED = 2**63 - 1
 

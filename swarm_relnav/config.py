@@ -180,6 +180,10 @@ def _coerce(value: Any, tp: Any, where: Where, key: str, default: Any) -> Any:
     return value
 
 
+#: The highest rate a ``*_hz`` key may have, Hz.
+MAX_RATE_HZ = 10_000.0
+
+
 def _check_rules(value: Any, rules: Mapping[str, Any], where: Where, key: str) -> None:
     numbers = [v for v in (value if isinstance(value, tuple) else (value,)) if _is_number(v)]
     for x in numbers:
@@ -194,6 +198,9 @@ def _check_rules(value: Any, rules: Mapping[str, Any], where: Where, key: str) -
         if "max" in rules and not x <= rules["max"]:
             raise ConfigError(f"{where.key(key)}: expected a number <= {rules['max']}, "
                               f"got {value!r}")
+    if key.endswith("_hz") and any(x > MAX_RATE_HZ for x in numbers):
+        raise ConfigError(f"{where.key(key)}: {value!r} Hz is above {MAX_RATE_HZ:g} Hz, "
+                          "more than any rate of this system could be")
     if "choices" in rules and value not in rules["choices"]:
         raise ConfigError(f"{where.key(key)}: expected one of {', '.join(rules['choices'])}; "
                           f"got {value!r}")

@@ -49,6 +49,7 @@ CASES = [
     ("sim --duration -1", "--duration"),
     ("sim --duration nan", "must be finite"),
     ("sim --set foo", "expected KEY=VALUE"),
+    ("sim --set imu.rate_hz=20000", "imu.rate_hz: 20000.0 Hz is above 10000 Hz"),
     ("sim --set uavs.x=1", "uavs: unknown key"),
     ("sim --no-such-option", "unrecognized arguments"),
     ("agent uav --id uav1 --seed -1", "--seed: -1"),
