@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from agents.commands.agent import _uav_link
+from agents.commands.agent import uav_link
 from agents.scenario import BUILTIN, ScannerSpec, load_scenario
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.laser import BeamModel
@@ -135,14 +135,14 @@ def test_the_uav_mavlink_table_loads_and_the_command_line_wins(tmp_path):
     cfg = spec.mavlink
     assert (cfg.url, cfg.system_id, cfg.rate_hz) == ("udpout:127.0.0.1:14540", 7, 40.0)
     assert cfg.raw_imu_scale == RawImuScale(gyro_rad_s_per_lsb=0.0010653)
-    assert _uav_link(_args(), spec) == cfg
-    over = _uav_link(_args("udpin:0.0.0.0:14550", 3), spec)
+    assert uav_link(_args(), spec) == cfg
+    over = uav_link(_args("udpin:0.0.0.0:14550", 3), spec)
     assert (over.url, over.system_id, over.rate_hz) == ("udpin:0.0.0.0:14550", 3, 40.0)
     plain = load_scenario(_write(tmp_path, BASE)).uavs[0]
-    assert plain.mavlink is None and _uav_link(_args(), plain) is None
-    assert _uav_link(_args("udpout:127.0.0.1:1"), plain).system_id == 1
+    assert plain.mavlink is None and uav_link(_args(), plain) is None
+    assert uav_link(_args("udpout:127.0.0.1:1"), plain).system_id == 1
     with pytest.raises(ConfigError, match="--imu mavlink needs --mavlink URL or a"):
-        _uav_link(_args(imu="mavlink"), plain)
+        uav_link(_args(imu="mavlink"), plain)
     with pytest.raises(ConfigError, match=r"bad.toml: uav\[0\].mavlink.rate: unknown key"):
         load_scenario(_write(tmp_path, BASE + MAVLINK + "rate = 3\n"))
     with pytest.raises(ConfigError, match=r"bad.toml: uav\[0\].mavlink.url: missing"):

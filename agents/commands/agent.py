@@ -154,7 +154,7 @@ def _cli_link(args: argparse.Namespace) -> dict:
     return {k: v for k, v in given if v is not None}
 
 
-def _uav_link(args: argparse.Namespace, spec) -> BridgeConfig | None:
+def uav_link(args: argparse.Namespace, spec) -> BridgeConfig | None:
     """The UAV's autopilot link: the scenario's ``[uav.mavlink]`` with the command line's
     ``--mavlink`` / ``--mavlink-system-id`` over it (docs/mavlink.md, "Precedence")."""
     from swarm_relnav.mavlink import BridgeConfig
@@ -244,7 +244,7 @@ def _make_agent(args, spec, sc: Scenario, world: World, bus: RelnavBus, seed: in
     if args.role == "beacon":
         return BeaconAgent(spec, sc, world, bus, seed), None
     bridge = None
-    link = _uav_link(args, spec)
+    link = uav_link(args, spec)
     if link is not None:
         from swarm_relnav.mavlink import MavlinkBridge
 
@@ -290,7 +290,7 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario, overrides_from_args(args.set))
     spec = _spec(sc, args.role, args.id)
     if args.role == "uav":
-        _uav_link(args, spec)      # a bad link fails before Zenoh
+        uav_link(args, spec)      # a bad link fails before Zenoh
     seed = sc.seed if args.seed is None else args.seed
     conf = config_from_args(args)
     stop = threading.Event()
