@@ -39,7 +39,7 @@ from swarm_relnav.wire import Message, RelativeFix
 from .base import Agent, Inbox
 from .beacon import BeaconAgent
 from .scenario import Scenario
-from .scoring import sample_uav, score_fixes
+from .scoring import record_scan, record_state
 from .tracing import AgentTracer
 from .uav import UavAgent
 from .ugv import UgvAgent
@@ -225,21 +225,12 @@ class SwarmRunner:
     def on_scan(self, agent: UgvAgent, scan, pose, fixes: list[RelativeFix],
                 per_scan: list[RelativeFix]) -> None:
         """Metrics of the published fixes; hit points of this scan's detections (trace)."""
-        m = self.ugv_metrics[agent.id]
-        m.add_scan()
-        if self.tracer is not None:
-            self.tracer.detections(agent, scan, pose, per_scan)
-        score_fixes(self.world, m, fixes)
-        for o in self.observers:
-            o.scanned(agent, scan, pose)
+        record_scan(self.world, self.ugv_metrics[agent.id], self.tracer, self.observers, agent,
+                    scan, pose, fixes, per_scan)
 
     def on_state(self, agent: UavAgent, t: float) -> None:
         """A UAV's state output at ``t``: its errors against truth into metrics and trace."""
-        p_true, nees = sample_uav(self.world, self.uav_metrics[agent.id], agent, t)
-        if self.tracer is not None:
-            self.tracer.uav_sample(agent, t, p_true, nees)
-        for o in self.observers:
-            o.uav_sample(agent, t, p_true, nees)
+        record_state(self.world, self.uav_metrics[agent.id], self.tracer, self.observers, agent, t)
 
     # ------------------------------------------------------------- run
     def run(self, stop: threading.Event | None = None) -> RunResult:

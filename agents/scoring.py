@@ -9,7 +9,7 @@ from swarm_relnav.sim.metrics import UavMetrics, UgvMetrics
 from .uav import UavAgent
 from .world import World
 
-__all__ = ["FALSE_FIX_M", "score_fixes", "sample_uav"]
+__all__ = ["FALSE_FIX_M", "score_fixes", "sample_uav", "record_scan", "record_state"]
 
 FALSE_FIX_M = 1.5     # a laser fix farther than this from every UAV is a false fix
 
@@ -34,3 +34,25 @@ def sample_uav(world: World, m: UavMetrics, agent: UavAgent, t: float) -> tuple[
         ekf = agent.ekf
         nees = m.add_sample(t, p_true, ekf.p_n, ekf.pos_cov_n, agent.p_ins_n)
     return p_true, nees
+
+
+def record_scan(world: World, m: UgvMetrics, tracer, observers, agent, scan, pose, fixes,
+                per_scan) -> None:
+    """One rover scan into its metrics, the trace (``tracer`` or None) and ``observers``:
+    ``fixes`` published after it, ``per_scan`` its detections."""
+    m.add_scan()
+    if tracer is not None:
+        tracer.detections(agent, scan, pose, per_scan)
+    score_fixes(world, m, fixes)
+    for o in observers:
+        o.scanned(agent, scan, pose)
+
+
+def record_state(world: World, m: UavMetrics, tracer, observers, agent: UavAgent,
+                 t: float) -> None:
+    """A UAV's state output at ``t`` into its metrics, the trace and ``observers``."""
+    p_true, nees = sample_uav(world, m, agent, t)
+    if tracer is not None:
+        tracer.uav_sample(agent, t, p_true, nees)
+    for o in observers:
+        o.uav_sample(agent, t, p_true, nees)

@@ -49,7 +49,7 @@ from ..beacon import BeaconAgent
 from ..overrides import overrides_from_args
 from ..realtime import LoopStats, RealtimeLoop, SwarmClock, agree_epoch
 from ..scenario import BUILTIN, Scenario, load_scenario, scenario_digest, write_resolved_scenario
-from ..scoring import sample_uav, score_fixes
+from ..scoring import record_scan, record_state
 from ..tracing import AgentTracer
 from ..uav import UavAgent
 from ..ugv import UgvAgent
@@ -184,21 +184,12 @@ class _Recorder:
         m = self.uavs.get(agent.id)
         if m is None:
             m = self.uavs[agent.id] = UavMetrics(agent.aiding.config.kinds, NO_AIDING)
-        p_true, nees = sample_uav(self.world, m, agent, t)
-        if self.tracer is not None:
-            self.tracer.uav_sample(agent, t, p_true, nees)
-        for o in self.observers:
-            o.uav_sample(agent, t, p_true, nees)
+        record_state(self.world, m, self.tracer, self.observers, agent, t)
 
     def on_scan(self, agent: UgvAgent, scan, pose, fixes, per_scan) -> None:
         """UgvAgent observer: ``fixes`` published after this scan (``per_scan``: its detections)."""
-        m = self.ugvs.setdefault(agent.id, UgvMetrics())
-        m.add_scan()
-        if self.tracer is not None:
-            self.tracer.detections(agent, scan, pose, per_scan)
-        score_fixes(self.world, m, fixes)
-        for o in self.observers:
-            o.scanned(agent, scan, pose)
+        record_scan(self.world, self.ugvs.setdefault(agent.id, UgvMetrics()), self.tracer,
+                    self.observers, agent, scan, pose, fixes, per_scan)
 
     def on_publish(self, key: str, msg) -> None:
         """Agent hook: every message it published (fixes go into the trace)."""
