@@ -27,7 +27,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import pytest
 from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
@@ -48,40 +47,32 @@ from swarm_relnav.bus import (
 )
 from swarm_relnav.radio import anchor_set_id
 from swarm_relnav.wire import Health, NavState, RelativeFix, Scan
-from tests.conftest import free_tcp_port
+from tests.conftest import free_tcp_port, make_fix, make_health, make_scan, make_state
 
 pytestmark = pytest.mark.processes
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs" / "zenoh"
 WAIT_S = 20.0   # s: a deadline, reached only on failure (the machine may be loaded)
-_seq = itertools.count()
 _marker = itertools.count(1)
 
 
 # ---------------------------------------------------------------------------- messages
+# conftest's valid messages, each with a ``t`` that marks it uniquely (the bus numbers them).
 def fix(src: str, kind: str = "laser", target: str = "uav1") -> RelativeFix:
-    """A valid fix whose ``t`` marks it uniquely."""
-    return RelativeFix(src=src, seq=next(_seq), t=float(next(_marker)), kind=kind, target=target,
-                       p_n=np.array([8.0, 0.1, -5.0]), cov_n=np.diag([0.01, 0.02, 0.03]),
-                       rel_g=np.array([8.0, 0.1, -4.5]), obs_p_n=np.zeros(3), n_rays=12,
-                       n_scans=2, quality=0.8)
+    return make_fix(src=src, kind=kind, target=target, t=float(next(_marker)))
 
 
 def state(src: str, role: str) -> NavState:
-    return NavState(src=src, seq=next(_seq), t=float(next(_marker)), role=role,
-                    p_n=[1.0, 2.0, -3.0], v_n=[0.0, 0.0, 0.0], q_nb=[1.0, 0.0, 0.0, 0.0],
-                    pos_std_m=[0.2, 0.2, 0.4], aiding="none")
+    return make_state(src=src, role=role, t=float(next(_marker)))
 
 
 def health(src: str) -> Health:
-    return Health(src=src, seq=next(_seq), t=float(next(_marker)), subsystems={"imu": "ok"})
+    return make_health(src=src, t=float(next(_marker)))
 
 
 def scan(src: str) -> Scan:
-    return Scan(src=src, seq=next(_seq), t=float(next(_marker)),
-                ranges_mm=np.arange(1080, dtype="<u2").tobytes(), theta1_rad=-0.785398,
-                dtheta_rad=0.004363, phi_s_rad=0.0)
+    return make_scan(src=src, t=float(next(_marker)))
 
 
 class Seen:
