@@ -5,33 +5,36 @@ Usage in a command module::
     def add_arguments(p):
         add_zenoh_arguments(p, connect_timeout=True)
     def run(args):
-        conf = config_from_args(args)
-        with RelnavBus.open(conf) as bus:
-            wait_connected(bus.session, args, stop)
+        bus = open_connected(args, stop)      # None: stopped before it connected
 
 A command given ``--connect`` endpoints that reaches none of them within
 ``--connect-timeout`` (default 10 s) ends with `NotConnectedError`: it does not
-run alone while the user believes it is part of a swarm.
+run alone while the user believes it is part of a swarm. A client session cannot open
+without its router (Zenoh refuses), so `open_connected` tries again until the timeout;
+a peer session opens at once and waits for its first peer or router.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import threading
 import time
 
 import zenoh
 
-from swarm_relnav.bus import BusError, zenoh_config
+from swarm_relnav.bus import BusError, RelnavBus, zenoh_config
 
 from . import arguments
 
 __all__ = ["CONNECT_TIMEOUT_S", "NotConnectedError", "add_zenoh_arguments", "config_from_args",
-           "wait_connected"]
+           "open_connected", "wait_connected"]
 
 #: Default ``--connect-timeout``, s.
 CONNECT_TIMEOUT_S = 10.0
 _POLL_S = 0.05
+#: Pause between two attempts to open a client session whose router is not up, s.
+_CLIENT_RETRY_S = 0.25
 
 
 class NotConnectedError(BusError):
@@ -73,6 +76,55 @@ def config_from_args(args: argparse.Namespace, *, mode: str | None = None) -> ze
     )
 
 
+def _not_reached(args: argparse.Namespace) -> NotConnectedError:
+    return NotConnectedError(
+        f"--connect {', '.join(args.connect)}: none reached within {args.connect_timeout:g} s "
+        "(is the peer or router running? --connect-timeout 0 waits for ever)")
+
+
+def open_connected(args: argparse.Namespace, stop: threading.Event | None = None,
+                   **bus_kwargs) -> RelnavBus | None:
+    """A `RelnavBus` on the session the options describe, connected when ``--connect``
+    names endpoints (see `wait_connected`); None if ``stop`` was set first.
+
+    In client mode Zenoh refuses to open a session while none of its endpoints answers;
+    this tries again every 0.25 s until ``args.connect_timeout`` (0: for ever).
+    ``bus_kwargs`` go to `RelnavBus.open` (``swarm``, ``clock``, ...).
+
+    Raises
+    ------
+    NotConnectedError
+        When no endpoint was reached within ``args.connect_timeout`` s.
+    BusError
+        When the session cannot open for any other reason.
+    """
+    stop = stop or threading.Event()
+    conf = config_from_args(args)
+    client = args.connect and json.loads(conf.get_json("mode") or "null") == "client"
+    timeout = getattr(args, "connect_timeout", CONNECT_TIMEOUT_S)
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            bus = RelnavBus.open(conf, **bus_kwargs)
+            break
+        except BusError as exc:
+            if not client or "Unable to connect" not in str(exc):
+                raise
+            if timeout and time.monotonic() >= deadline:
+                raise _not_reached(args) from None
+            if stop.wait(_CLIENT_RETRY_S):
+                return None
+            conf = config_from_args(args)     # a Config is consumed by zenoh.open
+    try:
+        if wait_connected(bus.session, args, stop):
+            return bus
+    except BaseException:
+        bus.close()
+        raise
+    bus.close()
+    return None
+
+
 def wait_connected(session: zenoh.Session, args: argparse.Namespace,
                    stop: threading.Event | None = None) -> bool:
     """Wait until ``session`` has a peer or router, if ``args.connect`` names endpoints.
@@ -92,9 +144,7 @@ def wait_connected(session: zenoh.Session, args: argparse.Namespace,
     deadline = time.monotonic() + timeout
     while not (list(session.info.peers_zid()) or list(session.info.routers_zid())):
         if timeout and time.monotonic() >= deadline:
-            raise NotConnectedError(
-                f"--connect {', '.join(args.connect)}: none reached within {timeout:g} s "
-                "(is the peer or router running? --connect-timeout 0 waits for ever)")
+            raise _not_reached(args)
         if stop.wait(_POLL_S):
             return False
     return True

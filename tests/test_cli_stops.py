@@ -16,10 +16,11 @@ AGENTS = [sys.executable, "-m", "agents"]
 
 
 @pytest.mark.processes
-@pytest.mark.parametrize("command", [["echo"], ["agent", "uav", "--id", "uav1"]])
+@pytest.mark.parametrize("command", [["echo"], ["echo", "--mode", "client"],
+                                     ["agent", "uav", "--id", "uav1"]])
 def test_an_unreachable_connect_endpoint_is_an_error(command, tmp_path):
-    """Given nothing listening on the endpoint, when echo or an agent is told to connect
-    there, then it says so in one line within the timeout and exits 2."""
+    """Given nothing listening on the endpoint, when echo (peer or client) or an agent is
+    told to connect there, then it says so in one line within the timeout and exits 2."""
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     with ChildProcess([*AGENTS, *command, "--connect", ep, "--connect-timeout", "1"],
                       cwd=tmp_path) as proc:
@@ -32,7 +33,8 @@ def test_an_unreachable_connect_endpoint_is_an_error(command, tmp_path):
 @pytest.mark.processes
 def test_connect_timeout_0_waits_for_ever(tmp_path):
     """Given echo with --connect-timeout 0 and a router that comes up later, echo is still
-    waiting when the router runs, and ends with 0 when stopped."""
+    waiting when the router runs, and ends with 0 when stopped. (A client session cannot
+    open before its router does: echo keeps trying.)"""
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
     with ChildProcess([*AGENTS, "echo", "--mode", "client", "--connect", ep,

@@ -31,7 +31,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from agents.zenoh_args import add_zenoh_arguments, config_from_args, wait_connected
+from agents.zenoh_args import add_zenoh_arguments, config_from_args, open_connected
 from swarm_relnav.bus import RelnavBus
 from swarm_relnav.ekf import EkfConfig
 from swarm_relnav.errors import ConfigError
@@ -283,14 +283,14 @@ def run(args: argparse.Namespace) -> int:
     if args.role == "uav":
         uav_link(args, spec)      # a bad link fails before Zenoh
     seed = sc.seed if args.seed is None else args.seed
-    conf = config_from_args(args)
+    config_from_args(args)        # a bad Zenoh option fails before the world is built
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     bus = service = agent = bridge = trace = views = None
     try:
         world = World(sc, seed)
-        bus = RelnavBus.open(conf, sc.swarm)
-        if not wait_connected(bus.session, args, stop):
+        bus = open_connected(args, stop, swarm=sc.swarm)
+        if bus is None:
             print(f"agent {args.id} stopped before it reached a peer", flush=True)
             return 0
         agreed = agree_epoch(bus.session, sc.swarm, args.id, given=args.epoch,

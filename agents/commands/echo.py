@@ -18,8 +18,8 @@ import signal
 import sys
 import threading
 
-from agents.zenoh_args import add_zenoh_arguments, config_from_args, wait_connected
-from swarm_relnav.bus import Received, RelnavBus
+from agents.zenoh_args import add_zenoh_arguments, open_connected
+from swarm_relnav.bus import Received
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.wire import to_dict
 
@@ -48,14 +48,15 @@ def json_line(rec: Received) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.count is not None and args.count < 1:
         raise ConfigError(f"--count: {args.count} must be >= 1")
-    conf = config_from_args(args)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     printed = 0
     try:
-        with RelnavBus.open(conf) as bus:
+        bus = open_connected(args, stop)
+        if bus is None:
+            return 0
+        with bus:
             sub = bus.subscribe(args.keyexpr)
-            wait_connected(bus.session, args, stop)
             while not stop.is_set():
                 rec = sub.get(timeout=0.2)
                 if rec is None:
