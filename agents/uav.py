@@ -36,7 +36,7 @@ from swarm_relnav.bus import (
     fix_subscription_keys,
     health_subscription_key,
 )
-from swarm_relnav.ekf import EkfConfig, InsEkf
+from swarm_relnav.ekf import EkfConfig, InsEkf, bias_layout, bias_slots
 from swarm_relnav.ins import Strapdown
 from swarm_relnav.rotation import dcm_to_quat, quat_mul, rotvec_to_quat
 from swarm_relnav.wire import Health, NavState, RelativeFix
@@ -71,14 +71,16 @@ class UavAgent(Agent):
         # The simulated IMU of the scenario, or e.g. the autopilot's (`agents.mavlink_imu`).
         self.imu = world.imu(spec.id) if imu_source is None else imu_source
         self.imu_spec = imu_spec_of(spec)
-        self.ekf = InsEkf(self.imu_spec, world.origin, ekf_config)
+        n_bias = spec.aiding.max_bias_sources
+        self.ekf = InsEkf(self.imu_spec, world.origin, ekf_config, layout=bias_layout(n_bias))
         rng = scenario_rng(sc, seed, f"{spec.id}/init")
         p0 = self.traj.p_n(0.0) + rng.normal(0.0, spec.init_pos_std_m, 3)
         v0 = self.traj.v_n(0.0) + rng.normal(0.0, spec.init_vel_std_m_s, 3)
         q0 = quat_mul(rotvec_to_quat(rng.normal(0.0, 1.0, 3) * np.array(spec.init_att_std_rad)),
                       dcm_to_quat(self.traj.C_nb(0.0)))
         self.ekf.initialize(0.0, p0, v0, q0, pos_std_m=spec.init_pos_std_m,
-                            vel_std_m_s=spec.init_vel_std_m_s, att_std_rad=spec.init_att_std_rad)
+                            vel_std_m_s=spec.init_vel_std_m_s, att_std_rad=spec.init_att_std_rad,
+                            extra_std=dict.fromkeys(bias_slots(self.ekf.layout), 0.0))
         self.ins_only = Strapdown(world.origin)
         self._ins_started = False
         self.aiding = AidingManager(self.ekf, spec.aiding, clock=clock, own_id=spec.id)

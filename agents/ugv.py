@@ -26,7 +26,7 @@ from swarm_relnav.laser import (
     simulate_scan,
     simulate_sweep,
 )
-from swarm_relnav.laser.crossing import CrossingAggregator, pose_cov_n
+from swarm_relnav.laser.crossing import CrossingAggregator
 from swarm_relnav.laser.detect import LaserDetector
 from swarm_relnav.laser.simulate import sweep_groups
 from swarm_relnav.laser.tracking import (
@@ -141,9 +141,8 @@ class UgvAgent(Agent):
         C_ns, _ = pose.scanner_pose(self.mount)
         closed = []
         for fx in fixes:
-            common = pose_cov_n(fx.p_n - pose.p_b_n, pose.cov_pos_n, pose.cov_att_n) + \
-                _CENTRE_COMMON_VAR_M2 * np.eye(3)
-            closed += self.aggregator.add(fx, C_ns[:, 2], common)
+            closed += self.aggregator.add(fx, C_ns[:, 2], pose.cov_pos_n,
+                                          _CENTRE_COMMON_VAR_M2)
         closed += self.aggregator.flush(t0)
         out = [self.publish(fx) for fx in closed]
         self.fixes_published += len(out)

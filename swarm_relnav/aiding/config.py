@@ -136,6 +136,12 @@ class AidingConfig:
     suspect_hold_s : how long a rate violation or sequence anomaly bars a sender from
         resetting the filter, s.
     max_senders : senders tracked per kind (bounded memory under rotating-id floods).
+    max_bias_sources : source-bias states the filter carries (one per sender whose fixes
+        declare a shared error, ``bias_cov_n``); a new one takes the state of the
+        longest-silent sender when all are in use.
+    bias_alpha : false-alarm probability of the bias test: a sender whose estimated bias
+        ``b`` has ``b^T B^-1 b`` above the chi-square(3) ``1 - bias_alpha`` quantile (``B`` its
+        declared ``bias_cov_n``) disagrees with the others beyond what it declared.
     """
 
     kinds: tuple[str, ...] = ("radio", "laser")
@@ -143,6 +149,8 @@ class AidingConfig:
     max_seq_gap: int = 20
     suspect_hold_s: float = 5.0
     max_senders: int = 16
+    max_bias_sources: int = 4
+    bias_alpha: float = 1e-3
 
     def __post_init__(self) -> None:
         o = "AidingConfig"
@@ -168,6 +176,10 @@ class AidingConfig:
         object.__setattr__(self, "sources", full)
         _int(o, "max_seq_gap", self.max_seq_gap, lo=1)
         _int(o, "max_senders", self.max_senders, lo=1)
+        _int(o, "max_bias_sources", self.max_bias_sources, lo=0)
+        alpha = _number(o, "bias_alpha", self.bias_alpha, lo=0.0, lo_open=True)
+        if not alpha < 1.0:
+            raise ConfigError(f"{o}.bias_alpha: must be < 1, got {alpha}")
         object.__setattr__(self, "suspect_hold_s", _number(o, "suspect_hold_s",
                                                            self.suspect_hold_s, lo=0.0,
                                                            lo_open=False))
@@ -180,7 +192,8 @@ class AidingConfig:
     def from_mapping(cls, table: Mapping[str, Any], where: Where | str) -> AidingConfig:
         """Build from the ``[aiding]`` TOML table; ``where`` names file and table in errors.
 
-        Keys: ``kinds``, ``max_seq_gap``, ``suspect_hold_s``, ``max_senders`` and one
+        Keys: ``kinds``, ``max_seq_gap``, ``suspect_hold_s``, ``max_senders``,
+        ``max_bias_sources``, ``bias_alpha`` and one
         sub-table per listed kind (keys of `SourceConfig`), which overrides that kind's
         defaults key by key. Anything else is a ConfigError naming ``where`` and the key.
         """

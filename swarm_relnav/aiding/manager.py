@@ -2,11 +2,32 @@
 
 Every fix passes, in this order: kind listed → liveliness of its sender →
 sender table → per-sender rate limit → target → sequence sanity → sender
-Health → a nonsingular covariance → the filter. Fixes of the active kind are fused
-(`InsEkf.fuse_position`, through the kind's `ResetOnRejection`); fixes of every
-other kind are only tested (`InsEkf.check_position`) so their status stays
-current while on standby. The decisions themselves are the pure functions of
-`swarm_relnav.aiding.policy` and the reset streaks of `swarm_relnav.aiding.reset`.
+Health → a nonsingular covariance → the filter. The decisions themselves are the
+pure functions of `swarm_relnav.aiding.policy` and the reset streaks of
+`swarm_relnav.aiding.reset`.
+
+Two kinds of fix reach the filter:
+
+- A fix that declares the error it shares with its sender's other fixes
+  (``bias_cov_n``, ``bias_tau_s``) is fused whatever the aiding mode, as long as its
+  sender is usable: ``z = p + b_sender + v`` with ``cov(v) = cov_n - bias_cov_n``, the
+  sender's bias a state of the filter (`InsEkf.start_bias`, one of
+  ``AidingConfig.max_bias_sources``; a new sender takes the state of the longest-silent
+  one when all are in use). Every sender's bias starts from its own declared prior, so
+  when two disagree the one with the tighter prior pulls the estimate, and a source that
+  joins or returns moves its own bias, not the estimate. After each such fusion every
+  held bias ``b`` is tested against its declared ``B``: ``b^T B^-1 b`` above the
+  chi-square(3) ``1 - bias_alpha`` quantile flags the sender (it disagrees with the
+  others beyond what it declared; logged, and its kind reports "degraded"). With two or
+  more other senders fused within their ``stale_after_s``, the flagged sender with the
+  largest test value is excluded for ``suspect_hold_s`` (outvoted, the way receiver
+  autonomous integrity monitoring excludes one satellite: Brown, "A baseline GPS RAIM
+  scheme", NAVIGATION 39(3), 1992); with one other, it is only reported, as two sources
+  cannot say which of them is wrong.
+- A fix without those fields is independent of the others, as the wire's version 1
+  always said: fixes of the active kind are fused (through the kind's
+  `ResetOnRejection`), fixes of every other kind only tested (`InsEkf.check_position`)
+  so their status stays current on standby.
 """
 
 from __future__ import annotations
@@ -17,12 +38,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import chi2
 
 from swarm_relnav.aiding.config import AidingConfig
 from swarm_relnav.aiding.policy import NONE, may_reset, rejecting, select_mode, sender_fault
 from swarm_relnav.aiding.reset import ResetConfig, ResetOnRejection
 from swarm_relnav.aiding.status import SenderStatus, SourceStatus
-from swarm_relnav.ekf import FusionResult, InsEkf
+from swarm_relnav.ekf import FusionResult, InsEkf, bias_slots
 from swarm_relnav.errors import ConfigError, InputError
 from swarm_relnav.wire import Health, RelativeFix
 
@@ -106,6 +128,8 @@ class AidingManager:
     rate_limited : fixes over a sender's rate; resets : filter resets caused by fixes;
     dropped : reason -> fixes dropped before the filter.
     sources : kind -> `SourceStatus`.
+    bias_events : [(t_s, kind, src, event, bias_nis)], event "flagged", "cleared" or
+        "excluded", one entry per change.
     """
 
     def __init__(self, ekf: InsEkf, config: AidingConfig | None = None,
@@ -134,6 +158,12 @@ class AidingManager:
         self.rate_limited = 0
         self.resets = 0
         self.dropped = {r: 0 for r in DROP_REASONS}
+        slots = bias_slots(ekf.layout)[:self.config.max_bias_sources]
+        self._slot_owner: dict[str, tuple[SourceStatus, SenderStatus] | None] = dict.fromkeys(
+            slots)
+        self._slot_B_inv: dict[str, np.ndarray] = {}
+        self._bias_limit = float(chi2.ppf(1.0 - self.config.bias_alpha, 3))
+        self.bias_events: list[tuple[float, str, str, str, float]] = []
         t0 = self._now()
         self.mode = NONE
         self.mode_reason = "start: no source yet"
@@ -206,13 +236,22 @@ class AidingManager:
     def _filter(self, fix, st: SourceStatus, s: SenderStatus, cfg, alive, now: float):
         kind = st.kind
         active = self.mode == kind
-        fuse = (active and now >= s.flooding_until_s
-                and (not rejecting(s, cfg, now) or self._faults[kind] == "rejects"))
+        biased = fix.bias_cov_n is not None and bool(self._slot_owner)
+        if biased:
+            fuse = (now >= s.flooding_until_s and now >= s.excluded_until_s
+                    and (not rejecting(s, cfg, now)
+                         or (active and self._faults[kind] == "rejects")))
+        else:
+            fuse = (active and now >= s.flooding_until_s
+                    and (not rejecting(s, cfg, now) or self._faults[kind] == "rejects"))
         if fuse:
             other_ok = any(self._faults[k] == "" for k in self._faults if k != kind)
-            allow = may_reset(cfg, True, alive, now < s.suspect_until_s, other_ok)
-            res = self._resetters[kind].fuse(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b,
-                                             allow_reset=allow)
+            allow = may_reset(cfg, active, alive, now < s.suspect_until_s, other_ok)
+            if biased:
+                res = self._fuse_biased(fix, st, s, allow)
+            else:
+                res = self._resetters[kind].fuse(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b,
+                                                 allow_reset=allow)
         else:
             res = self.ekf.check_position(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b)
         if res.reason in ("too_old", "future"):
@@ -241,11 +280,79 @@ class AidingManager:
                 other.reject_t_s.clear()
             _log.warning("aiding: %s fix from %s reset the filter at t=%.3f s (NIS %.1f)",
                          kind, fix.src, fix.t, res.nis)
+        if biased and fuse:
+            self._test_biases(now)
         self._evaluate(st, now)
         self._select(now)
         if fuse:
             return FixOutcome("fused" if res.accepted else "rejected", res.reason, res)
         return FixOutcome("checked", res.reason, res)
+
+    def _fuse_biased(self, fix, st: SourceStatus, s: SenderStatus, allow: bool) -> FusionResult:
+        """Fuse a fix that declares its sender's shared error, with the sender's bias state."""
+        slot = s.bias_slot
+        if slot is None or self._slot_owner.get(slot, (None, None))[1] is not s:
+            slot = self._take_slot(st, s, fix)
+            if slot is None:
+                return self.ekf.check_position(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b)
+        own = fix.cov_n - fix.bias_cov_n
+        res = self._resetters[st.kind].fuse(fix.t, fix.p_n, own, self.lever_arm_b,
+                                            allow_reset=allow, bias=slot)
+        if res.reset:
+            # The position now stands on this fix alone: the sender's bias starts again.
+            self.ekf.start_bias(fix.t, slot, fix.bias_cov_n, fix.bias_tau_s)
+        return res
+
+    def _take_slot(self, st: SourceStatus, s: SenderStatus, fix) -> str | None:
+        """Give ``s`` a source-bias state (a free one, else the longest-silent holder's)."""
+        owners = self._slot_owner
+        free = [k for k, o in owners.items() if o is None]
+        if free:
+            slot = free[0]
+        else:
+            slot = min(owners, key=lambda k: owners[k][1].last_rx_s)
+            _, old = owners[slot]
+            old.bias_slot = None
+            _log.info("aiding: %s takes the bias state of %s (silent since %.3f s)",
+                      s.src, old.src, old.last_rx_s)
+        if not self.ekf.start_bias(fix.t, slot, fix.bias_cov_n, fix.bias_tau_s):
+            return None
+        owners[slot] = (st, s)
+        s.bias_slot = slot
+        self._slot_B_inv[slot] = np.linalg.inv(fix.bias_cov_n)
+        return slot
+
+    def _test_biases(self, now: float) -> None:
+        """Refresh every held bias, flag the senders that disagree, exclude an outvoted one."""
+        held = [(slot, st, s) for slot, o in self._slot_owner.items() if o is not None
+                for st, s in (o,)]
+        for slot, st, s in held:
+            b, cov = self.ekf.bias(slot)
+            s.bias_n = b
+            s.bias_std_n = np.sqrt(np.diag(cov))
+            s.bias_nis = float(b @ self._slot_B_inv[slot] @ b)
+            flagged = s.bias_nis > self._bias_limit
+            if flagged != s.flagged:
+                s.flagged = flagged
+                event = "flagged" if flagged else "cleared"
+                self.bias_events.append((now, st.kind, s.src, event, s.bias_nis))
+                log = _log.warning if flagged else _log.info
+                log("aiding: %s sender %s %s at t=%.3f s: bias %s m, b^T B^-1 b = %.1f "
+                    "(limit %.1f)", st.kind, s.src, event, now, np.round(b, 3), s.bias_nis,
+                    self._bias_limit)
+        recent = [(slot, st, s) for slot, st, s in held
+                  if now - s.last_rx_s <= self._cfg[st.kind].stale_after_s]
+        flagged = [x for x in recent if x[2].flagged]
+        if len(recent) < 3 or not flagged:
+            return
+        slot, st, s = max(flagged, key=lambda x: x[2].bias_nis)
+        s.excluded_until_s = now + self.config.suspect_hold_s
+        s.bias_slot = None
+        self._slot_owner[slot] = None
+        self.bias_events.append((now, st.kind, s.src, "excluded", s.bias_nis))
+        _log.warning("aiding: %s sender %s excluded until t=%.3f s: outvoted by %d others "
+                     "(b^T B^-1 b = %.1f)", st.kind, s.src, s.excluded_until_s,
+                     len(recent) - 1, s.bias_nis)
 
     def on_health(self, health: Health) -> None:
         """Apply a Health message: each subsystem named like a listed kind.
@@ -303,6 +410,9 @@ class AidingManager:
         (reacquiring) or "failed" (INS-only coasting)."""
         out = {k: "ok" if not f else "degraded" if f == "rejects" else "failed"
                for k, f in self._faults.items()}
+        for k, st in self.sources.items():
+            if out[k] == "ok" and any(x.flagged for x in st.senders.values()):
+                out[k] = "degraded"
         if self.mode == NONE:
             out["aiding"] = "failed"
         else:

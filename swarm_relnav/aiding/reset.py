@@ -74,15 +74,17 @@ class ResetOnRejection:
         self._count = 0                         # rejections in the streak
         self._last_fused_t: float | None = None
 
-    def fuse(self, t: float, p_n, cov_n, lever_arm_b=None, allow_reset: bool = True
-             ) -> FusionResult:
+    def fuse(self, t: float, p_n, cov_n, lever_arm_b=None, allow_reset: bool = True,
+             bias: str | None = None) -> FusionResult:
         """`InsEkf.fuse_position`; a rejected fix that ends a long enough streak resets the
-        position to it when ``allow_reset`` (the result then has ``reset`` set).
+        position to it when ``allow_reset`` (the result then has ``reset`` set). ``bias``:
+        the fix's source-bias block (`InsEkf.fuse_position`); the caller restarts it after
+        a reset.
 
         Rejections count towards the streak whether or not a reset is allowed;
         fixes outside the filter's history and singular ones do not.
         """
-        res = self.ekf.fuse_position(t, p_n, cov_n, lever_arm_b)
+        res = self.ekf.fuse_position(t, p_n, cov_n, lever_arm_b, bias)
         if res.reason in ("too_old", "future", "singular"):
             return res
         t = float(t)

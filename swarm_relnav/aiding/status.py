@@ -41,6 +41,12 @@ class SenderStatus:
     passes : consecutive gate passes (fused or checked).
     accepted, rejected, rate_limited, seq_anomalies : counters.
     health : its own Health for this kind: "ok", "degraded", "failed".
+    bias_slot : the filter's source-bias block its fixes use (None: its fixes declare no
+        shared error, or it holds none now); bias_n, bias_std_n : (3,) that bias's estimate
+        and standard deviation, m in n; bias_nis : ``b^T B^-1 b`` against its declared
+        ``B``; flagged : bias_nis above the test's limit (it disagrees with the others);
+        excluded_until_s : a flagged sender outvoted by two or more others is not fused
+        before this time, s.
     """
 
     src: str
@@ -60,6 +66,12 @@ class SenderStatus:
     rate_limited: int = 0
     seq_anomalies: int = 0
     health: str = "ok"
+    bias_slot: str | None = None
+    bias_n: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    bias_std_n: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    bias_nis: float = math.nan
+    flagged: bool = False
+    excluded_until_s: float = -math.inf
 
     def __post_init__(self) -> None:
         self.reject_t_s = deque(maxlen=self.max_rejects)

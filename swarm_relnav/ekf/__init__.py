@@ -3,7 +3,8 @@
 Modules, imports running down the list:
 
 - `state`: the nominal-state record `NominalState` and the error-state layout
-  (`StateLayout`; the core blocks ``P_ID, V_ID, PHI_ID, BA_ID, BG_ID``, ``N_STATES``);
+  (`StateLayout`; the core blocks ``P_ID, V_ID, PHI_ID, BA_ID, BG_ID``, ``N_STATES``;
+  the source-bias blocks of `bias_layout`);
 - `model`: the continuous error model ``F``, its process noise and discretisation;
 - `measurements`: typed measurement records and the `FusionResult` status record;
 - `levelling`: the second-order levelling terms (derivation: docs/levelling.md;
@@ -16,7 +17,14 @@ Errors are "true minus estimated"; updates are Joseph-form and closed-loop
 """
 
 from .filter import EkfConfig, InsEkf
-from .measurements import FusionResult, PositionFix, PositionReset, ZeroRate, ZeroVelocity
+from .measurements import (
+    BiasStart,
+    FusionResult,
+    PositionFix,
+    PositionReset,
+    ZeroRate,
+    ZeroVelocity,
+)
 from .model import error_state_F
 from .state import (
     BA_ID,
@@ -28,10 +36,13 @@ from .state import (
     V_ID,
     NominalState,
     StateLayout,
+    bias_layout,
+    bias_slots,
 )
 
 __all__ = [
     "P_ID", "V_ID", "PHI_ID", "BA_ID", "BG_ID", "N_STATES", "CORE_LAYOUT", "StateLayout",
     "NominalState", "EkfConfig", "FusionResult", "InsEkf", "error_state_F",
-    "PositionFix", "ZeroVelocity", "ZeroRate", "PositionReset",
+    "PositionFix", "ZeroVelocity", "ZeroRate", "PositionReset", "BiasStart",
+    "bias_layout", "bias_slots",
 ]

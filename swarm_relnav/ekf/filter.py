@@ -10,6 +10,20 @@ defined attitude error). Every measurement is a typed record
 (`swarm_relnav.ekf.measurements`) applied at its own time through the
 `History`. The filter offers operations (fuse, check, reset); when to reset
 is the aiding layer's decision (`swarm_relnav.aiding.reset`).
+
+Source biases. Layout blocks named ``bias0``, ``bias1``, ... (`bias_layout`) each hold
+the error one source shares between its fixes (an anchor survey error, a rover's own
+position error), 3 states in n, m. A fix of that source is ``z = p + b + v`` (H has
+the identity on the block as well as on the position). Each block is a first-order
+Gauss-Markov process, ``db/dt = -b / tau + w``, discretised exactly per IMU interval
+T (Maybeck, *Stochastic Models, Estimation and Control*, vol. 1, 1979, section 4.9;
+Groves 2013, section 3.4.4)::
+
+    b_k+1 = a b_k + w_k,    a = exp(-T / tau),    cov(w_k) = (1 - a^2) B,
+
+which keeps the block's stationary covariance at the source's declared ``B``.
+`start_bias` gives a block to a source (estimate zero, covariance ``B``, uncorrelated);
+which source holds which block is the aiding layer's business.
 """
 
 from __future__ import annotations
@@ -17,6 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from operator import mul
 
 import numpy as np
 
@@ -36,9 +51,26 @@ from ..kalman import check_covariance3, chol_inverse, correct, correct_blocks, g
 from ..rotation import quat_mul_tuple, quat_to_dcm, quat_to_dcm_tuple, rotvec_to_quat_tuple, skew
 from .history import History, Record
 from .levelling import LevelAnchor, level_after_zero_velocity, stay_on_level_sphere
-from .measurements import FusionResult, PositionFix, PositionReset, ZeroRate, ZeroVelocity
+from .measurements import (
+    BiasStart,
+    FusionResult,
+    PositionFix,
+    PositionReset,
+    ZeroRate,
+    ZeroVelocity,
+)
 from .model import discretise, error_state_F, process_noise_density
-from .state import BA_ID, BG_ID, CORE_LAYOUT, N_STATES, P_ID, PHI_ID, V_ID, StateLayout
+from .state import (
+    BA_ID,
+    BG_ID,
+    CORE_LAYOUT,
+    N_STATES,
+    P_ID,
+    PHI_ID,
+    V_ID,
+    StateLayout,
+    bias_slots,
+)
 
 __all__ = ["EkfConfig", "InsEkf"]
 
@@ -92,7 +124,8 @@ class InsEkf(NavigationOutputs):
     config : `EkfConfig`.
     layout : the error-state `StateLayout`; it starts with the 15 core blocks
         (`CORE_LAYOUT`, the default). Later blocks are random constants whose
-        nominal values travel in `NominalState.aux`.
+        nominal values travel in `NominalState.aux`, except the source-bias blocks
+        ``bias0``, ``bias1``, ... (`bias_layout`; Gauss-Markov, see the module docstring).
 
     Examples
     --------
@@ -134,6 +167,10 @@ class InsEkf(NavigationOutputs):
                                 for i, j in ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))])
         self._H_pos = np.zeros((3, n))
         self._H_pos[:, P_ID] = _I3
+        # Source-bias blocks: name -> (slice, B (3, 3) m^2, tau s); B = 0 until started.
+        self._bias = {name: (layout[name], np.zeros((3, 3)), math.inf)
+                      for name in bias_slots(layout)}
+        self._aux_decay: tuple[float, ...] | None = None
         self._nom: NominalState | None = None
         self.reset_count = 0
         self.rejected_count = 0
@@ -143,6 +180,7 @@ class InsEkf(NavigationOutputs):
             ZeroVelocity: self._apply_zero_velocity,
             ZeroRate: self._apply_zero_rate,
             PositionReset: self._apply_reset,
+            BiasStart: self._apply_bias_start,
         }
 
     # ------------------------------------------------------------------ set-up
@@ -247,6 +285,8 @@ class InsEkf(NavigationOutputs):
             self._discretise(T)
         nom, f_n = strapdown_step(self._nom, w0, f0, w, f, T, self._w_ie_n, self._gravity,
                                   self._q_ie)
+        if self._aux_decay is not None:
+            nom = nom._replace(aux=tuple(map(mul, nom.aux, self._aux_decay)))
         # Attitude-dependent blocks of Phi = I + F T, written in one scatter:
         # Phi[V, PHI] = -[f_n x] T, Phi[V, BA] = Phi[PHI, BG] = -C_nb T.
         m = -T
@@ -280,13 +320,21 @@ class InsEkf(NavigationOutputs):
         of a float period differ in the last bits.
         """
         self._Phi, self._Qd = discretise(self._F, self._qc, T)
+        decay = [1.0] * (self.layout.size - N_STATES)
+        for sl, B, tau in self._bias.values():
+            if math.isfinite(tau):
+                a = math.exp(-T / tau)
+                self._Phi[sl, sl] = a * _I3
+                self._Qd[sl, sl] = (1.0 - a * a) * B
+                decay[sl.start - N_STATES:sl.stop - N_STATES] = (a, a, a)
+        self._aux_decay = tuple(decay) if any(d != 1.0 for d in decay) else None
         self._PhiT = self._Phi.T
         self._T_cached = T
         w = self._w_ie_n
         self._q_ie = rotvec_to_quat_tuple(-w[0] * T, -w[1] * T, -w[2] * T)
 
     # ---------------------------------------------------------------- aiding
-    def _position_fix(self, t: float, p_n, cov_n, lever_arm_b) -> PositionFix:
+    def _position_fix(self, t: float, p_n, cov_n, lever_arm_b, bias=None) -> PositionFix:
         """The validated record of a position fix (`InputError` naming the bad argument)."""
         t = float(t)
         z = np.array(vec3(p_n, "p_n"))
@@ -294,20 +342,26 @@ class InsEkf(NavigationOutputs):
         lever = None if lever_arm_b is None else np.array(vec3(lever_arm_b, "lever_arm_b"))
         if not math.isfinite(t):
             raise InputError(f"fix time must be finite, got {t}")
-        return PositionFix(t, z, R, lever)
+        if bias is not None and bias not in self._bias:
+            raise InputError(f"bias: {bias!r} is not a source-bias block of the layout "
+                             f"(has {sorted(self._bias)})")
+        return PositionFix(t, z, R, lever, bias)
 
-    def fuse_position(self, t: float, p_n, cov_n, lever_arm_b=None) -> FusionResult:
+    def fuse_position(self, t: float, p_n, cov_n, lever_arm_b=None, bias: str | None = None
+                      ) -> FusionResult:
         """Fuse a position fix ``p_n`` (m, in n) with covariance ``cov_n`` (m^2) taken at ``t``.
 
         ``lever_arm_b`` (m, body frame) is the aided point's offset from the
-        IMU. ``t`` may lie up to ``config.history_s`` in the past: the fix is
+        IMU. ``bias`` names the source-bias block the fix shares with its source's other
+        fixes (`start_bias`): then ``z = p + b + v`` and ``cov_n`` is the covariance of
+        ``v``, the fix's own error. ``t`` may lie up to ``config.history_s`` in the past: the fix is
         fused at its own time and the stored IMU samples (and later fixes)
         are replayed. A fix that fails the gate changes nothing; whether a run
         of them should reset the position (`reset_position`) is the caller's
         decision (`swarm_relnav.aiding.reset.ResetOnRejection`).
         """
         self._require_init()
-        fix = self._position_fix(t, p_n, cov_n, lever_arm_b)
+        fix = self._position_fix(t, p_n, cov_n, lever_arm_b, bias)
         early = self._check_time(fix.t, 3)
         if early is not None:
             return early
@@ -342,15 +396,17 @@ class InsEkf(NavigationOutputs):
         self.reset_count += 1
         return True
 
-    def check_position(self, t: float, p_n, cov_n, lever_arm_b=None) -> FusionResult:
+    def check_position(self, t: float, p_n, cov_n, lever_arm_b=None, bias: str | None = None
+                       ) -> FusionResult:
         """Innovation test of a position fix without fusing it (the state is unchanged).
 
         For monitoring a standby aiding source: ``accepted`` says whether the
         fix would pass the gate against the state at its time (the stored
-        state at the newest IMU sample not after ``t``, extrapolated).
+        state at the newest IMU sample not after ``t``, extrapolated). ``bias`` as in
+        `fuse_position`.
         """
         self._require_init()
-        fix = self._position_fix(t, p_n, cov_n, lever_arm_b)
+        fix = self._position_fix(t, p_n, cov_n, lever_arm_b, bias)
         t = fix.t
         early = self._check_time(t, 3)
         if early is not None:
@@ -360,7 +416,7 @@ class InsEkf(NavigationOutputs):
             nom, P, t_ref = self._nom, self._P, self._t
         else:
             nom, P, t_ref = rec.nominal, rec.P, rec.t
-        H, h = self._position_model(nom, t - t_ref, fix.lever_arm_b)
+        H, h = self._position_model(nom, t - t_ref, fix.lever_arm_b, fix.bias)
         y = fix.p_n - h
         S = H @ P @ H.T + fix.cov_n
         L_inv = chol_inverse(0.5 * (S + S.T))
@@ -377,14 +433,18 @@ class InsEkf(NavigationOutputs):
         (px, py, pz), (vx, vy, vz) = nom.p_n, nom.v_n
         return np.array((px + dt * vx, py + dt * vy, pz + dt * vz))
 
-    def _position_model(self, nom: NominalState, dt: float, lever
+    def _position_model(self, nom: NominalState, dt: float, lever, bias: str | None = None
                         ) -> tuple[np.ndarray, np.ndarray]:
         """``(H, h(x))`` of a position fix ``dt`` after the nominal state ``nom``."""
         h = self._predicted_position(nom, dt)
         H = self._H_pos
-        if dt != 0.0 or lever is not None:
+        if dt != 0.0 or lever is not None or bias is not None:
             H = H.copy()
             H[:, V_ID] = dt * _I3
+        if bias is not None:
+            sl = self._bias[bias][0]
+            H[:, sl] = _I3
+            h = h + np.array(nom.aux[sl.start - N_STATES:sl.stop - N_STATES])
         if lever is not None:
             Cl = quat_to_dcm(nom.q_nb) @ lever
             h = h + Cl
@@ -462,9 +522,13 @@ class InsEkf(NavigationOutputs):
         if fix.lever_arm_b is None:
             h = self._predicted_position(nom, dt)
             blocks = [(P_ID, 1.0), (V_ID, dt)] if dt != 0.0 else [(P_ID, 1.0)]
+            if fix.bias is not None:
+                sl = self._bias[fix.bias][0]
+                blocks.append((sl, 1.0))
+                h = h + np.array(nom.aux[sl.start - N_STATES:sl.stop - N_STATES])
             corr = correct_blocks(self._P, fix.p_n - h, blocks, fix.cov_n, self._gate3)
         else:
-            H, h = self._position_model(nom, dt, fix.lever_arm_b)
+            H, h = self._position_model(nom, dt, fix.lever_arm_b, fix.bias)
             corr = correct(self._P, fix.p_n - h, H, fix.cov_n, self._gate3)
         if corr.accepted:
             self._inject(corr.dx, corr.P)
@@ -508,6 +572,48 @@ class InsEkf(NavigationOutputs):
         P[:, V_ID] = 0.0
         P[V_ID, V_ID] = vvar * _I3
         self._P = P
+
+    def start_bias(self, t: float, slot: str, cov_n, tau_s: float) -> bool:
+        """Give the source-bias block ``slot`` to a new source at ``t`` (s) (`BiasStart`):
+        estimate zero, covariance ``cov_n`` (3, 3, m^2, the source's declared shared part),
+        uncorrelated; then Gauss-Markov with ``tau_s`` (s). Applied at its own time like a
+        fix; returns False (and changes nothing) outside the history or the future
+        tolerance."""
+        self._require_init()
+        if slot not in self._bias:
+            raise InputError(f"slot: {slot!r} is not a source-bias block of the layout "
+                             f"(has {sorted(self._bias)})")
+        B = check_covariance3(cov_n, "cov_n")
+        tau = float(tau_s)
+        if not (math.isfinite(tau) and tau > 0.0):
+            raise InputError(f"tau_s must be finite and > 0, got {tau_s!r}")
+        t = float(t)
+        if self._check_time(t, 3) is not None:
+            return False
+        self._insert(BiasStart(t, slot, B, tau))
+        return True
+
+    def _apply_bias_start(self, start: BiasStart) -> None:
+        sl = self._bias[start.slot][0]
+        self._bias[start.slot] = (sl, start.cov_n, start.tau_s)
+        self._T_cached = math.nan
+        nom = self._nom
+        aux = list(nom.aux)
+        aux[sl.start - N_STATES:sl.stop - N_STATES] = (0.0, 0.0, 0.0)
+        self._nom = nom._replace(aux=tuple(aux))
+        P = self._P.copy()
+        P[sl, :] = 0.0
+        P[:, sl] = 0.0
+        P[sl, sl] = start.cov_n
+        self._P = P
+
+    def bias(self, slot: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(b_n (3,) m, cov (3, 3) m^2)``: the estimate of source-bias block ``slot``."""
+        if slot not in self._bias:
+            raise InputError(f"slot: {slot!r} is not a source-bias block of the layout "
+                             f"(has {sorted(self._bias)})")
+        sl = self._bias[slot][0]
+        return self.block(slot), self._P[sl, sl].copy()
 
     def _inject(self, dx: np.ndarray, P: np.ndarray) -> None:
         """Closed-loop correction and error reset."""

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PositionFix", "ZeroVelocity", "ZeroRate", "PositionReset", "FusionResult"]
+__all__ = ["PositionFix", "ZeroVelocity", "ZeroRate", "PositionReset", "BiasStart",
+           "FusionResult"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -19,12 +20,16 @@ class PositionFix:
     """A position fix of the aided point: ``p_n`` (3,) m in n, ``cov_n`` (3, 3) m^2.
 
     ``lever_arm_b`` (3,) m in b: the aided point's offset from the IMU (None: at the IMU).
+    ``bias``: the name of the layout block (3 states, m in n) of the error its source shares
+    between fixes, ``z = p + b + v`` with ``cov_n`` the covariance of ``v`` (None: no
+    shared part).
     """
 
     t: float
     p_n: np.ndarray
     cov_n: np.ndarray
     lever_arm_b: np.ndarray | None = None
+    bias: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,6 +60,19 @@ class PositionReset:
     cov_n: np.ndarray
     lever_arm_b: np.ndarray | None
     vel_std_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class BiasStart:
+    """Give the bias block ``slot`` to a new source at ``t``: its estimate becomes zero,
+    uncorrelated with every other state, with covariance ``cov_n`` (3, 3) m^2; from then
+    on it is a first-order Gauss-Markov process with correlation time ``tau_s`` (s) and
+    that stationary covariance."""
+
+    t: float
+    slot: str
+    cov_n: np.ndarray
+    tau_s: float
 
 
 @dataclass(frozen=True)

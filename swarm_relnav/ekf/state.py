@@ -23,7 +23,7 @@ from ..errors import InputError
 from ..ins import NominalState
 
 __all__ = [
-    "NominalState", "StateLayout", "CORE_LAYOUT",
+    "NominalState", "StateLayout", "CORE_LAYOUT", "BIAS_PREFIX", "bias_layout", "bias_slots",
     "P_ID", "V_ID", "PHI_ID", "BA_ID", "BG_ID", "N_STATES",
 ]
 
@@ -81,3 +81,21 @@ PHI_ID = CORE_LAYOUT["phi"]
 BA_ID = CORE_LAYOUT["ba"]
 BG_ID = CORE_LAYOUT["bg"]
 N_STATES = CORE_LAYOUT.size
+
+#: Source-bias blocks are named ``bias0``, ``bias1``, ... (3 states each, m in n).
+BIAS_PREFIX = "bias"
+
+
+def bias_layout(n_sources: int, base: StateLayout = CORE_LAYOUT) -> StateLayout:
+    """``base`` with ``n_sources`` source-bias blocks appended (``bias0`` ... ``bias<n-1>``)."""
+    if isinstance(n_sources, bool) or not isinstance(n_sources, int) or n_sources < 0:
+        raise InputError(f"n_sources must be an int >= 0, got {n_sources!r}")
+    if n_sources == 0:
+        return base
+    return base.extended(*((f"{BIAS_PREFIX}{i}", 3) for i in range(n_sources)))
+
+
+def bias_slots(layout: StateLayout) -> tuple[str, ...]:
+    """The source-bias block names of ``layout``, in state order."""
+    return tuple(n for n in layout.names
+                 if n.startswith(BIAS_PREFIX) and n[len(BIAS_PREFIX):].isdigit())

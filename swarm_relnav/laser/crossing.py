@@ -13,29 +13,28 @@ be fused one by one at 40 Hz as if their errors were independent:
    times the crossing speed; for a UAV that stays in the plane (tracking
    turret, flight in the plane) only ``|d| <= h`` holds, a uniform
    distribution of variance ``h^2 / 3``.
-2. The rover's own pose error and the centre model's error are common to
-   all its fixes: they do not average out. Fused with their per-fix
+2. The rover's own position error and the centre model's error are common
+   to all its fixes: they do not average out. Fused with their per-fix
    covariance, fixes at 40 Hz drive the filter's covariance far below the
    error it really has.
 
 `CrossingAggregator` therefore merges the scans of a track into one fix
 per segment (a whole crossing, or ``max_span_s`` of a longer track) at the
 mean time, with the in-plane covariance of one scan (not divided by the
-number of scans: their errors are largely common), the normal variance
-from (1), and the common part (2) added ``n - 1`` more times, ``n`` the
-number of fixes this rover sent the same target within ``corr_time_s``: a filter
-that fuses them then holds no more than about ``log n`` fixes' worth of
-information about the common error (sequential inflation for correlated
-measurement errors; Bar-Shalom, Li, Kirubarajan, *Estimation with
-Applications to Tracking and Navigation*, 2001, section 8.9 discusses the
-effect; the inflation here is this package's engineering choice).
+number of scans: their errors are largely common) and the normal variance
+from (1). The common part (2), the rover's position covariance plus the centre
+model's, is the fix's ``bias_cov_n`` (with ``bias_tau_s``): a part of its ``cov_n``
+that every fix of this rover shares, which the UAV's filter estimates as a bias state
+of this rover rather than averaging it away. The rover's attitude error is not in it:
+it moves a fix across the line of sight by the range times the angle, a direction
+that turns with the bearing to the UAV and changes sign between crossings on opposite
+sides, so it stays in the fix's own covariance (the chain of `swarm_relnav.fix`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +42,7 @@ import numpy as np
 from ..errors import InputError
 from ..wire import RelativeFix
 
-__all__ = ["CrossingConfig", "CrossingAggregator", "pose_cov_n"]
+__all__ = ["CrossingConfig", "CrossingAggregator"]
 
 
 @dataclass(frozen=True)
@@ -54,7 +53,8 @@ class CrossingConfig:
     gap_s : a track whose target was not detected for this long has ended.
     complete_max_s : a segment that ended this short is a complete crossing.
     half_extent_m : the UAV box's half extent along the plane normal (h).
-    corr_time_s : window over which the common error part is counted.
+    bias_tau_s : correlation time of the shared error (the rover's own position error
+        and the centre model's), s.
     scan_period_s : time between scans.
     """
 
@@ -62,7 +62,7 @@ class CrossingConfig:
     gap_s: float = 0.06
     complete_max_s: float = 0.4
     half_extent_m: float = 0.35
-    corr_time_s: float = 1.0
+    bias_tau_s: float = 600.0
     scan_period_s: float = 0.025
 
     def __post_init__(self) -> None:
@@ -72,24 +72,14 @@ class CrossingConfig:
                 raise InputError(f"CrossingConfig.{f.name} must be finite and > 0, got {v}")
 
 
-def pose_cov_n(r_n: np.ndarray, cov_pos_n: np.ndarray, cov_att_n: np.ndarray) -> np.ndarray:
-    """Covariance (m^2) a rover's pose error adds to a point ``r_n`` (m) away from it.
-
-    ``dp = dp_ugv + phi x r`` with ``phi`` the rover's attitude error in n:
-    ``cov = cov_pos + [r x] cov_att [r x]^T``.
-    """
-    x, y, z = r_n
-    S = np.array([[0.0, z, -y], [-z, 0.0, x], [y, -x, 0.0]])   # phi x r = S @ phi
-    return cov_pos_n + S @ cov_att_n @ S.T
-
-
 class _Segment:
-    __slots__ = ("fixes", "normal_n", "common", "t_first", "t_last")
+    __slots__ = ("fixes", "normal_n", "shared", "t_first", "t_last")
 
-    def __init__(self, fix: RelativeFix, normal_n: np.ndarray, common: np.ndarray) -> None:
+    def __init__(self, fix: RelativeFix, normal_n: np.ndarray,
+                 shared: tuple[np.ndarray, float]) -> None:
         self.fixes = [fix]
         self.normal_n = normal_n
-        self.common = common
+        self.shared = shared
         self.t_first = self.t_last = fix.t
 
 
@@ -99,11 +89,15 @@ class CrossingAggregator:
     def __init__(self, config: CrossingConfig | None = None) -> None:
         self.config = config or CrossingConfig()
         self._open: dict[str, _Segment] = {}
-        self._sent: dict[str, deque[float]] = {}
 
-    def add(self, fix: RelativeFix, normal_n: np.ndarray, common_cov_n: np.ndarray
-            ) -> list[RelativeFix]:
-        """Add one scan's fix (plane normal in n, common error covariance); returns closed fixes."""
+    def add(self, fix: RelativeFix, normal_n: np.ndarray, pos_cov_n: np.ndarray,
+            centre_var_m2: float) -> list[RelativeFix]:
+        """Add one scan's fix; returns the fixes of the segments it closes.
+
+        ``normal_n`` (3,): the scan plane's normal in n; ``pos_cov_n`` (3, 3) m^2: the
+        rover's own position covariance (a part of ``fix.cov_n``); ``centre_var_m2``: the
+        variance per axis of the centre model's error, common to the rover's fixes.
+        """
         out = []
         seg = self._open.get(fix.target)
         if seg is not None and fix.t - seg.t_first >= self.config.max_span_s - 1e-9:
@@ -111,7 +105,8 @@ class CrossingAggregator:
             seg = None
         if seg is None:
             self._open[fix.target] = _Segment(fix, np.asarray(normal_n, float),
-                                              np.asarray(common_cov_n, float))
+                                              (np.asarray(pos_cov_n, float),
+                                               float(centre_var_m2)))
         else:
             seg.fixes.append(fix)
             seg.t_last = fix.t
@@ -129,7 +124,8 @@ class CrossingAggregator:
         n_scans = len(fx)
         t = float(np.mean([f.t for f in fx]))
         p = np.mean([f.p_n for f in fx], axis=0)
-        cov = np.mean([f.cov_n for f in fx], axis=0)
+        pos_cov, centre_var = seg.shared
+        cov = np.mean([f.cov_n for f in fx], axis=0) - pos_cov
         nrm = seg.normal_n / np.linalg.norm(seg.normal_n)
         duration = seg.t_last - seg.t_first + cfg.scan_period_s
         if complete and duration <= cfg.complete_max_s:
@@ -138,19 +134,18 @@ class CrossingAggregator:
             var_n = (v_perp * cfg.scan_period_s) ** 2 / 6.0
         else:
             var_n = cfg.half_extent_m**2 / 3.0
-        # Replace the normal component of the covariance (keep the in-plane part).
+        # Replace the normal component of the fix's own covariance (keep the in-plane
+        # part); the shared part goes on top, whole.
         Pn = np.outer(nrm, nrm)
         Q = np.eye(3) - Pn
-        cov = Q @ cov @ Q + var_n * Pn
-        sent = self._sent.setdefault(target, deque())
-        while sent and t - sent[0] > cfg.corr_time_s:
-            sent.popleft()
-        sent.append(t)
-        cov = cov + (len(sent) - 1) * seg.common
+        shared = pos_cov + centre_var * np.eye(3)
+        shared = 0.5 * (shared + shared.T)
+        cov = Q @ cov @ Q + var_n * Pn + shared
         cov = 0.5 * (cov + cov.T)
         first = fx[0]
         return dataclasses.replace(
             first, t=t, p_n=p, cov_n=cov, rel_g=np.mean([f.rel_g for f in fx], axis=0),
             obs_p_n=np.mean([f.obs_p_n for f in fx], axis=0),
             n_rays=int(sum(f.n_rays for f in fx)), n_scans=n_scans,
-            quality=float(np.mean([f.quality for f in fx])))
+            quality=float(np.mean([f.quality for f in fx])), bias_cov_n=shared,
+            bias_tau_s=cfg.bias_tau_s)

@@ -20,7 +20,17 @@ least-squares fix has covariance
 
     cov(x) = (H^T W H)^-1,                                                  (2)
 
-and the purely geometric dilution of precision is
+of which the part the anchors' errors contribute, the same for every fix of a leg
+that uses these anchors (their survey or leg-start errors do not change while they
+stand), is, with D = diag(u_i^T P_i u_i) and A = cov(x) H^T W the map from range errors
+to the fix,
+
+    cov_anchors(x) = A D A^T,                                               (2a)
+
+and cov(x) - cov_anchors(x) = sigma_r^2 A A^T is the fix's own part (from (2),
+A (W^-1) A^T = cov(x) and W^-1 = sigma_r^2 I + D).
+
+The purely geometric dilution of precision is
 
     GDOP = sqrt(trace((H^T H)^-1))                                          (3)
 
@@ -125,6 +135,8 @@ class MultilatResult:
     n_used : number of ranges used, k.
     used : (K,) bool, which of the input ranges were used.
     quality : 0..1, (1 - gdop/gdop_max) * (1 - chi2/chi2_limit), 0 when not ok.
+    anchor_cov_n : (3, 3) the anchors' part of cov_n, m^2, eq. (2a) (zero for exact
+        anchors; None when not ok).
     """
 
     ok: bool
@@ -137,6 +149,7 @@ class MultilatResult:
     n_used: int
     used: np.ndarray
     quality: float
+    anchor_cov_n: np.ndarray | None = None
 
 
 @lru_cache(maxsize=256)
@@ -394,4 +407,16 @@ def multilaterate(p_anchors_n: np.ndarray, ranges_m: np.ndarray, sigma_range_m: 
     if c2 > limit:
         return no_fix("residual", x=x, cov=cov, g=g, c2=c2)
     quality = (1.0 - g / cfg.gdop_max) * (1.0 - c2 / limit)
-    return MultilatResult(True, None, x, cov, g, c2, dof, k, used, float(quality))
+    return MultilatResult(True, None, x, cov, g, c2, dof, k, used, float(quality),
+                          _anchor_part(a_np, x, var, var0, cov))
+
+
+def _anchor_part(a_n: np.ndarray, x: np.ndarray, var: list, var0: float,
+                 cov: np.ndarray) -> np.ndarray:
+    """Eq. (2a): ``A D A^T`` with ``A = cov H^T W``, (3, 3) m^2."""
+    d = x - a_n
+    U = d / np.sqrt((d * d).sum(axis=1))[:, None]
+    v = np.array(var)
+    A = cov @ (U / v[:, None]).T
+    out = (A * (v - var0)) @ A.T
+    return 0.5 * (out + out.T)

@@ -22,7 +22,14 @@ stays the same through a leg; `swarm_relnav.bus` builds the key from ``src``),
 `swarm_relnav.radio.multilat`, ``obs_p_n`` = centroid of the anchors used
 (estimates), ``rel_g`` = ``p_n - obs_p_n`` (NED axes), ``n_rays`` = ranges
 used, ``n_scans`` = 1, ``method`` = ``"multilateration"``; ``seq`` counts per
-(anchor set, target), i.e. per sender and key.
+(anchor set, target), i.e. per sender and key. ``bias_cov_n`` = the anchors' part of
+``cov_n``, eq. (2a): every fix of the leg shares the anchors' errors, so their part is
+the sender's shared error; ``bias_tau_s`` = `RadioSystem.bias_tau_s` (the anchors stand
+for the whole leg; the shared error of a mover changes only as its geometry to them does).
+
+`RadioSystem.shared_error_n` keeps, for a simulation's scoring, the true shared error of
+the newest fix of each mover: the fix the exact ranges would give from the anchors'
+believed positions, minus the truth, to first order.
 """
 
 from __future__ import annotations
@@ -84,6 +91,19 @@ def _checked_estimate(member: str, estimate) -> tuple[np.ndarray, np.ndarray]:
     return p, cov
 
 
+def _shared_error(est_a: np.ndarray, true_a: np.ndarray, x: np.ndarray, cov: np.ndarray,
+                  sigma_m: float, est_cov: np.ndarray) -> np.ndarray:
+    """The fix error (3,) m the anchors' errors cause at the true position ``x``: the
+    weighted least-squares response ``A (r_true - r_believed)`` with ``A = cov H^T W``
+    (`swarm_relnav.radio.multilat`, eq. (2a)), ranges free of noise."""
+    d = x - est_a
+    rho = np.sqrt((d * d).sum(axis=1))
+    U = d / rho[:, None]
+    var = sigma_m * sigma_m + np.einsum("ki,kij,kj->k", U, est_cov, U)
+    A = cov @ (U / var[:, None]).T
+    return A @ (np.linalg.norm(x - true_a, axis=1) - rho)
+
+
 class RadioSystem:
     """Leap-frog radio positioning of all movers.
 
@@ -92,16 +112,23 @@ class RadioSystem:
     schedule : the roles over time.
     ranging : the range model (with its faults and seeded Generator).
     multilat : acceptance limits of a fix.
+    bias_tau_s : correlation time declared for the anchors' shared error, s.
 
     Attributes
     ----------
     reasons : dict[str, int], no-fix reasons (`NO_FIX_REASONS`, plus
         ``"no_anchor_estimate"`` for an anchor the caller gave no estimate of).
     counters : dict[str, int]: ``attempts`` (ranging rounds), ``fixes``.
+    shared_error_n : mover id -> (t, (3,) m): the true error of its newest fix that the
+        anchors' errors cause (simulation truth, for scoring the filter's bias estimate).
     """
 
     def __init__(self, schedule: LeapfrogSchedule, ranging: RangingModel,
-                 multilat: MultilatConfig | None = None) -> None:
+                 multilat: MultilatConfig | None = None, bias_tau_s: float = 600.0) -> None:
+        if not (math.isfinite(bias_tau_s) and bias_tau_s > 0.0):
+            raise InputError(f"RadioSystem: bias_tau_s must be finite and > 0, got {bias_tau_s}")
+        self.bias_tau_s = float(bias_tau_s)
+        self.shared_error_n: dict[str, tuple[float, np.ndarray]] = {}
         self.schedule = schedule
         self.ranging = ranging
         self.multilat = multilat if multilat is not None else MultilatConfig()
@@ -194,6 +221,9 @@ class RadioSystem:
                 self.reasons[res.reason] += 1
                 continue
             obs = est_p[res.used].mean(axis=0)
+            self.shared_error_n[m] = (float(t), _shared_error(
+                est_p[res.used], true_a[res.used], np.asarray(truth_p_n[m], float),
+                res.cov_n, self.ranging.config.sigma_m, est_cov[res.used]))
             key = (self._anchor_set, m)
             seq = self._seq.get(key, 0)
             self._seq[key] = seq + 1
@@ -201,6 +231,6 @@ class RadioSystem:
                 src=self._anchor_set, seq=seq, t=float(t), kind=RADIO_KIND, target=m,
                 p_n=res.p_n, cov_n=res.cov_n, rel_g=res.p_n - obs, obs_p_n=obs,
                 n_rays=res.n_used, n_scans=1, quality=min(max(res.quality, 0.0), 1.0),
-                method=_METHOD))
+                method=_METHOD, bias_cov_n=res.anchor_cov_n, bias_tau_s=self.bias_tau_s))
             self.counters["fixes"] += 1
         return fixes

@@ -35,6 +35,9 @@ def to_dict(msg: Message) -> dict:
              "n_scans": msg.n_scans, "quality": msg.quality}
         if msg.method is not None:
             d["method"] = msg.method
+        if msg.bias_cov_n is not None:
+            d["bias_cov_n"] = msg.bias_cov_n.ravel().tolist()
+            d["bias_tau_s"] = msg.bias_tau_s
         return d
     if type(msg) is NavState:
         return {"v": 1, "type": "state", "src": msg.src, "seq": msg.seq, "t": msg.t,
@@ -150,6 +153,10 @@ def _fix(d: dict) -> RelativeFix:
     method = d.get("method")
     if method is not None and type(method) is not str:
         raise FieldTypeError(f"method: expected a str, got {type(method).__name__}")
+    if "bias_cov_n" in d or "bias_tau_s" in d:
+        bias = _floats(d, "bias_cov_n", 9) if "bias_cov_n" in d else None
+        tau = _float(d, "bias_tau_s") if "bias_tau_s" in d else None
+        return new_fix(*_wire_fields(d, *_FIX_FAST), method, bias, tau)
     return new_fix(*_wire_fields(d, *_FIX_FAST), method)
 
 

@@ -24,7 +24,7 @@ from .checks import (
     floats_of,
     frozen_base,
 )
-from .errors import ArrayLengthError, FieldTypeError, FieldValueError
+from .errors import ArrayLengthError, CovarianceError, FieldTypeError, FieldValueError
 
 __all__ = ["RelativeFix", "NavState", "Scan", "Health", "Message", "new_fix", "new_state"]
 
@@ -61,6 +61,12 @@ class RelativeFix:
     n_scans : number of scans (or epochs) combined.
     quality : 0..1, subsystem's own confidence.
     method : optional estimator name (``"centroid"``, ``"model"``, ...), an id.
+    bias_cov_n : optional (3, 3) covariance, m², of the part of the error that every fix of
+        this sender shares (an anchor survey error, a rover's own position error); a part of
+        ``cov_n`` (``cov_n - bias_cov_n`` PSD). None: the fix's error is independent of the
+        sender's other fixes.
+    bias_tau_s : correlation time of that shared part, s (first-order Gauss-Markov); given
+        exactly when ``bias_cov_n`` is.
     """
 
     src: str
@@ -76,19 +82,46 @@ class RelativeFix:
     n_scans: int
     quality: float
     method: str | None = None
+    bias_cov_n: np.ndarray | None = None
+    bias_tau_s: float | None = None
 
     def __post_init__(self) -> None:
+        bias = None if self.bias_cov_n is None else floats_of("bias_cov_n", self.bias_cov_n,
+                                                              (3, 3))
         _set_fix(self, self.src, self.seq, self.t, self.kind, self.target,
                  floats_of("p_n", self.p_n, (3,)), floats_of("cov_n", self.cov_n, (3, 3)),
                  floats_of("rel_g", self.rel_g, (3,)), floats_of("obs_p_n", self.obs_p_n, (3,)),
-                 self.n_rays, self.n_scans, self.quality, self.method)
+                 self.n_rays, self.n_scans, self.quality, self.method, bias, self.bias_tau_s)
 
     __eq__ = _frozen_array_eq
     __hash__ = None
 
 
+def _shared_part(cov: list, bias: list | None, tau) -> tuple[np.ndarray | None, float | None]:
+    """The checked ``(bias_cov_n, bias_tau_s)`` of a fix with covariance ``cov``."""
+    if bias is None:
+        if tau is not None:
+            raise FieldValueError("bias_tau_s: given without bias_cov_n")
+        return None, None
+    if tau is None:
+        raise FieldValueError("bias_cov_n: given without bias_tau_s")
+    tau = check_float("bias_tau_s", tau)
+    if not tau > 0.0:
+        raise FieldValueError(f"bias_tau_s: {tau} must be > 0")
+    check_cov("bias_cov_n", bias)
+    try:
+        check_cov("cov_n - bias_cov_n", [c - b for c, b in zip(cov, bias, strict=True)])
+    except CovarianceError:
+        raise FieldValueError("bias_cov_n: exceeds cov_n (cov_n - bias_cov_n is not PSD; "
+                              "the shared part is a part of cov_n)") from None
+    arr = np.array(bias, dtype=np.float64).reshape(3, 3)
+    arr.setflags(write=False)
+    return arr, tau
+
+
 def _set_fix(obj: RelativeFix, src, seq, t, kind, target, p: list, cov: list, rel: list,
-             obs: list, n_rays, n_scans, quality, method) -> None:
+             obs: list, n_rays, n_scans, quality, method, bias: list | None = None,
+             tau=None) -> None:
     """Validate and set every field; arrays come as finite row-major Python floats.
 
     Shared by the constructor and the decoder, so both accept exactly the same messages.
@@ -113,6 +146,10 @@ def _set_fix(obj: RelativeFix, src, seq, t, kind, target, p: list, cov: list, re
         target=check_id("target", target), p_n=base[0:3], cov_n=base[3:12].reshape(3, 3),
         rel_g=base[12:15], obs_p_n=base[15:18], n_rays=n_rays, n_scans=n_scans,
         quality=quality, method=None if method is None else check_id("method", method))
+    if bias is not None or tau is not None:
+        obj.__dict__["bias_cov_n"], obj.__dict__["bias_tau_s"] = _shared_part(cov, bias, tau)
+    else:
+        obj.__dict__.update(bias_cov_n=None, bias_tau_s=None)
 
 
 @dataclass(frozen=True, eq=False)
