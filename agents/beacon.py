@@ -70,6 +70,8 @@ class BeaconAgent(Agent):
             for fx in self.radio.step(t_end_s, self.world.member_p_n(t_end_s), self.estimates):
                 self.publish(fx)
                 self.fixes_published += 1
+                self.world.note_shared_error(RADIO_KIND, fx.src, fx.target,
+                                             self.radio.shared_error_n[fx.target][1])
         self.publish_health(t_end_s)
 
     def health(self) -> dict[str, str]:

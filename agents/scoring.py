@@ -33,6 +33,10 @@ def sample_uav(world: World, m: UavMetrics, agent: UavAgent, t: float) -> tuple[
     if t >= agent.spec.takeoff_s:
         ekf = agent.ekf
         nees = m.add_sample(t, p_true, ekf.p_n, ekf.pos_cov_n, agent.p_ins_n)
+        for kind, src, b, cov, flagged in agent.aiding.biases():
+            truth = world.shared_error_n(kind, src, agent.id)
+            if truth is not None:
+                m.add_source_sample(t, f"{kind}/{src}", b, cov, truth, flagged)
     return p_true, nees
 
 

@@ -212,6 +212,8 @@ class UavAgent(Agent):
             metrics.count_rejected()
         for _ in range(self.ekf.reset_count):
             metrics.count_reset()
+        for *_, d2 in self.aiding.jumps:
+            metrics.add_jump(d2)
 
     @property
     def p_ins_n(self) -> np.ndarray | None:

@@ -161,10 +161,23 @@ class World:
         # Each rover's own pose error: a constant offset drawn once (its navigation is
         # outside this simulation), with the standard deviations it reports.
         self.ugv_pose_err = {}
+        self._shared: dict[tuple[str, str, str], np.ndarray] = {}
         for g in sc.ugvs:
             rng = scenario_rng(sc, seed, f"{g.id}/pose")
             self.ugv_pose_err[g.id] = (rng.normal(0, g.pos_std_m, 3),
                                        rng.normal(0, g.att_std_rad, 3))
+
+    def shared_error_n(self, kind: str, src: str, target: str) -> np.ndarray | None:
+        """The true error (3,) m in n that the fixes of ``src`` (of ``kind``) to ``target``
+        share, or None where this world does not know it: a rover's own position error
+        (laser), the anchors' part of the newest radio fix (`note_shared_error`)."""
+        if kind == "laser" and src in self.ugv_pose_err:
+            return self.ugv_pose_err[src][0]
+        return self._shared.get((kind, src, target))
+
+    def note_shared_error(self, kind: str, src: str, target: str, err_n: np.ndarray) -> None:
+        """Record the true shared error of a fix (a producer in this process knows it)."""
+        self._shared[(kind, src, target)] = err_n
 
     def imu(self, uav_id: str) -> SimulatedImu:
         spec = next(u for u in self.scenario.uavs if u.id == uav_id)

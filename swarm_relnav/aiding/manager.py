@@ -130,6 +130,10 @@ class AidingManager:
     sources : kind -> `SourceStatus`.
     bias_events : [(t_s, kind, src, event, bias_nis)], event "flagged", "cleared" or
         "excluded", one entry per change.
+    jumps : [(t_s, event, kind, src, d2)]: at each sender's first fusion with a new bias
+        state (event "join") and the first fusion after a mode change ("switch"), the
+        squared Mahalanobis distance ``dp^T P^-1 dp`` of the position change it made,
+        under the position covariance before it.
     """
 
     def __init__(self, ekf: InsEkf, config: AidingConfig | None = None,
@@ -164,6 +168,8 @@ class AidingManager:
         self._slot_B_inv: dict[str, np.ndarray] = {}
         self._bias_limit = float(chi2.ppf(1.0 - self.config.bias_alpha, 3))
         self.bias_events: list[tuple[float, str, str, str, float]] = []
+        self.jumps: list[tuple[float, str, str, str, float]] = []
+        self._switched = False
         t0 = self._now()
         self.mode = NONE
         self.mode_reason = "start: no source yet"
@@ -247,6 +253,11 @@ class AidingManager:
         if fuse:
             other_ok = any(self._faults[k] == "" for k in self._faults if k != kind)
             allow = may_reset(cfg, active, alive, now < s.suspect_until_s, other_ok)
+            joining = biased and (s.bias_slot is None
+                                  or self._slot_owner.get(s.bias_slot, (None, None))[1] is not s)
+            event = "join" if joining else "switch" if self._switched else ""
+            if event:
+                p0, P0 = self.ekf.p_n, self.ekf.pos_cov_n
             if biased:
                 res = self._fuse_biased(fix, st, s, allow)
             else:
@@ -256,6 +267,10 @@ class AidingManager:
             res = self.ekf.check_position(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b)
         if res.reason in ("too_old", "future"):
             return self._drop(st, res.reason, res)
+        if fuse and event and res.accepted:
+            dp = self.ekf.p_n - p0
+            self.jumps.append((now, event, kind, fix.src, float(dp @ np.linalg.solve(P0, dp))))
+            self._switched = False
         s.last_rx_s = now
         st.last_fix_t_s = fix.t
         st.innovation_n = res.innovation
@@ -404,6 +419,17 @@ class AidingManager:
         self._select(t)
 
     # --------------------------------------------------------------- outputs
+    def biases(self) -> list[tuple[str, str, np.ndarray, np.ndarray, bool]]:
+        """``[(kind, src, b_n (3,) m, cov (3, 3) m^2, flagged)]``: every bias state held now,
+        with the filter's current estimate of it."""
+        out = []
+        for slot, owner in self._slot_owner.items():
+            if owner is not None:
+                st, s = owner
+                b, cov = self.ekf.bias(slot)
+                out.append((st.kind, s.src, b, cov, s.flagged))
+        return out
+
     def health_summary(self) -> dict[str, str]:
         """Health subsystems: each kind "ok" (healthy), "degraded" (only its innovations
         fail) or "failed"; and "aiding": "ok" (a healthy kind is active), "degraded"
@@ -558,4 +584,5 @@ class AidingManager:
             return
         _log.info("aiding mode %s -> %s at t=%.3f s: %s", self.mode, mode, now, reason)
         self.mode, self.mode_reason = mode, reason
+        self._switched = mode != NONE
         self.timeline.append((now, mode, reason))

@@ -112,7 +112,10 @@ class RadioSystem:
     schedule : the roles over time.
     ranging : the range model (with its faults and seeded Generator).
     multilat : acceptance limits of a fix.
-    bias_tau_s : correlation time declared for the anchors' shared error, s.
+    bias_tau_s : correlation time declared for the anchors' shared error, s. The anchors
+        stand still, but the error their offsets cause in a fix, ``A D A^T`` of eq. (2a),
+        turns with the mover's geometry to them: at a few tens of metres from the anchors
+        and 1-3 m/s that takes tens of seconds, hence 30 s.
 
     Attributes
     ----------
@@ -124,7 +127,7 @@ class RadioSystem:
     """
 
     def __init__(self, schedule: LeapfrogSchedule, ranging: RangingModel,
-                 multilat: MultilatConfig | None = None, bias_tau_s: float = 600.0) -> None:
+                 multilat: MultilatConfig | None = None, bias_tau_s: float = 30.0) -> None:
         if not (math.isfinite(bias_tau_s) and bias_tau_s > 0.0):
             raise InputError(f"RadioSystem: bias_tau_s must be finite and > 0, got {bias_tau_s}")
         self.bias_tau_s = float(bias_tau_s)

@@ -34,6 +34,7 @@ from swarm_relnav.wire import valid_id, valid_kind
 __all__ = [
     "SCHEMA",
     "CHI2_3DOF_95",
+    "CHI2_3DOF_99",
     "ALWAYS_KINDS",
     "NO_AIDING",
     "WALL_CLOCK_KEYS",
@@ -54,6 +55,8 @@ __all__ = [
 SCHEMA = "swarm-relnav/metrics/1"
 #: chi-square 95 % quantile with 3 degrees of freedom (scipy.stats.chi2.ppf(0.95, 3)).
 CHI2_3DOF_95 = 7.814727903251178
+#: chi-square 99 % quantile with 3 degrees of freedom (scipy.stats.chi2.ppf(0.99, 3)).
+CHI2_3DOF_99 = 11.344866730144373
 #: Kinds present in ``fixes_fused`` whatever the configuration says.
 ALWAYS_KINDS = ("laser", "radio")
 #: Aiding mode when no source is fused.
@@ -138,6 +141,9 @@ class UavMetrics:
         self._series_nees = array("d")
         self._series_err = array("d")
         self._next_grid_k = 0
+        self._sum_nees = 0.0
+        self._jumps: list[float] = []
+        self._sources: dict[str, _SourceBias] = {}
 
     @staticmethod
     def _check_mode(mode: str) -> None:
@@ -170,6 +176,7 @@ class UavMetrics:
         self._max_pos = max(self._max_pos, err)
         self._final_pos = err
         self._n_in95 += nees <= CHI2_3DOF_95
+        self._sum_nees += nees
         k = math.floor(t_s / SERIES_PERIOD_S + 1e-6)
         if k >= self._next_grid_k:
             self._series_k.append(k)
@@ -181,6 +188,25 @@ class UavMetrics:
             self._ins_final_pos = math.hypot(*e_ins)
             self._ins_final_alt = abs(e_ins[2])
         return nees
+
+    def add_source_sample(self, t_s: float, source: str, bias_n, bias_cov_n, bias_true_n,
+                          flagged: bool) -> None:
+        """Add one epoch of a source's estimated bias against the truth.
+
+        ``source`` is ``"KIND/SRC"``; ``bias_n`` (3,) m and ``bias_cov_n`` (3, 3) m^2 the
+        filter's estimate of the error that source's fixes share, ``bias_true_n`` (3,) m the
+        simulated truth of it; ``flagged``: the aiding manager's bias test fails.
+        """
+        src = self._sources.get(source)
+        if src is None:
+            src = self._sources[source] = _SourceBias()
+        src.add(t_s, _vec3("bias_n", bias_n), bias_cov_n, _vec3("bias_true_n", bias_true_n),
+                flagged)
+
+    def add_jump(self, mahalanobis2: float) -> None:
+        """Count one jump of the estimate at a source's join or an aiding switch, as the
+        squared Mahalanobis distance ``dp^T P^-1 dp`` under the covariance before it."""
+        self._jumps.append(float(mahalanobis2))
 
     def count_fused(self, kind: str) -> None:
         """Count one fused fix of ``kind`` (an unconfigured kind is added to ``fixes_fused``)."""
@@ -210,8 +236,11 @@ class UavMetrics:
 
         Returns ``{"t_s": [...], "nees_pos": [...], "pos_err_m": [...]}`` (s, -, m).
         """
-        return {"t_s": [k * SERIES_PERIOD_S for k in self._series_k],
-                "nees_pos": self._series_nees.tolist(), "pos_err_m": self._series_err.tolist()}
+        out = {"t_s": [k * SERIES_PERIOD_S for k in self._series_k],
+               "nees_pos": self._series_nees.tolist(), "pos_err_m": self._series_err.tolist()}
+        if self._sources:
+            out["sources"] = {k: self._sources[k].series() for k in sorted(self._sources)}
+        return out
 
     def to_dict(self) -> dict:
         """The UAV block of metrics.json, in schema order."""
@@ -228,7 +257,53 @@ class UavMetrics:
             "resets": self._resets,
             "aiding_timeline": [list(e) for e in self._timeline],
             "samples": self._n,
+            "anees_pos": self._sum_nees / self._n if self._n else math.nan,
+            "source_jumps": {
+                "count": len(self._jumps),
+                "max_mahalanobis2": max(self._jumps) if self._jumps else math.nan,
+                "over_chi2_99": sum(1 for d in self._jumps if d > CHI2_3DOF_99),
+            },
+            "sources": {k: self._sources[k].to_dict() for k in sorted(self._sources)},
         }
+
+
+class _SourceBias:
+    """One source's estimated bias against the truth: running sums and a 1 Hz series."""
+
+    __slots__ = ("n", "sum_sq", "n_in95", "flagged", "next_k", "t", "est", "std", "true")
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.sum_sq = 0.0
+        self.n_in95 = 0
+        self.flagged = 0
+        self.next_k = 0
+        self.t, self.est, self.std, self.true = array("d"), array("d"), array("d"), array("d")
+
+    def add(self, t_s: float, b: list, cov, b_true: list, flagged: bool) -> None:
+        e = [x - y for x, y in zip(b, b_true, strict=True)]
+        self.n += 1
+        self.sum_sq += e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+        self.n_in95 += _nees3(e, cov, t_s) <= CHI2_3DOF_95
+        self.flagged += bool(flagged)
+        k = math.floor(t_s / SERIES_PERIOD_S + 1e-6)
+        if k >= self.next_k:
+            self.next_k = k + 1
+            self.t.append(k * SERIES_PERIOD_S)
+            self.est.extend(b)
+            self.std.extend(np.sqrt(np.diag(np.asarray(cov, float))).tolist())
+            self.true.extend(b_true)
+
+    def to_dict(self) -> dict:
+        return {"samples": self.n, "bias_err_rms_m": _rms(self.sum_sq, self.n),
+                "bias_nees_in95_frac": self.n_in95 / self.n if self.n else math.nan,
+                "flagged_frac": self.flagged / self.n if self.n else math.nan}
+
+    def series(self) -> dict:
+        def rows(a):
+            return [a[i:i + 3].tolist() for i in range(0, len(a), 3)]
+        return {"t_s": self.t.tolist(), "bias_n": rows(self.est), "bias_std_n": rows(self.std),
+                "bias_true_n": rows(self.true)}
 
 
 class UgvMetrics:
