@@ -20,7 +20,8 @@ Two kinds of fix reach the filter:
   chi-square(3) ``1 - bias_alpha`` quantile flags the sender (it disagrees with the
   others beyond what it declared; logged, and its kind reports "degraded"). With two or
   more other senders fused within their ``stale_after_s``, the flagged sender with the
-  largest test value is excluded for ``suspect_hold_s`` (outvoted, the way receiver
+  largest test value is excluded for ``suspect_hold_s`` and until a fix of it agrees with
+  the estimate within its declared ``cov_n`` (outvoted, the way receiver
   autonomous integrity monitoring excludes one satellite: Brown, "A baseline GPS RAIM
   scheme", NAVIGATION 39(3), 1992); with one other, it is only reported, as two sources
   cannot say which of them is wrong.
@@ -243,6 +244,11 @@ class AidingManager:
         kind = st.kind
         active = self.mode == kind
         biased = fix.bias_cov_n is not None and bool(self._slot_owner)
+        if biased and -math.inf < s.excluded_until_s <= now:
+            # Back only once its fix agrees with the estimate within its own covariance.
+            probe = self.ekf.check_position(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b)
+            s.excluded_until_s = (now + self.config.suspect_hold_s
+                                  if not probe.nis <= self._bias_limit else -math.inf)
         if biased:
             fuse = (now >= s.flooding_until_s and now >= s.excluded_until_s
                     and (not rejecting(s, cfg, now)
