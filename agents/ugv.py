@@ -26,7 +26,7 @@ from swarm_relnav.laser import (
     simulate_scan,
     simulate_sweep,
 )
-from swarm_relnav.laser.crossing import CrossingAggregator
+from swarm_relnav.laser.crossing import CrossingAggregator, attitude_cov_n
 from swarm_relnav.laser.detect import LaserDetector
 from swarm_relnav.laser.simulate import sweep_groups
 from swarm_relnav.laser.tracking import (
@@ -141,8 +141,9 @@ class UgvAgent(Agent):
         C_ns, _ = pose.scanner_pose(self.mount)
         closed = []
         for fx in fixes:
-            closed += self.aggregator.add(fx, C_ns[:, 2], pose.cov_pos_n,
-                                          _CENTRE_COMMON_VAR_M2)
+            closed += self.aggregator.add(
+                fx, C_ns[:, 2], pose.cov_pos_n, _CENTRE_COMMON_VAR_M2,
+                attitude_cov_n(fx.p_n - pose.p_b_n, pose.cov_att_n))
         closed += self.aggregator.flush(t0)
         out = [self.publish(fx) for fx in closed]
         self.fixes_published += len(out)

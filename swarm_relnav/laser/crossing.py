@@ -22,13 +22,17 @@ be fused one by one at 40 Hz as if their errors were independent:
 per segment (a whole crossing, or ``max_span_s`` of a longer track) at the
 mean time, with the in-plane covariance of one scan (not divided by the
 number of scans: their errors are largely common) and the normal variance
-from (1). The common part (2), the rover's position covariance plus the centre
-model's, is the fix's ``bias_cov_n`` (with ``bias_tau_s``): a part of its ``cov_n``
-that every fix of this rover shares, which the UAV's filter estimates as a bias state
-of this rover rather than averaging it away. The rover's attitude error is not in it:
-it moves a fix across the line of sight by the range times the angle, a direction
-that turns with the bearing to the UAV and changes sign between crossings on opposite
-sides, so it stays in the fix's own covariance (the chain of `swarm_relnav.fix`).
+from (1). The common part (2) is the fix's ``bias_cov_n`` (with ``bias_tau_s``): a
+part of its ``cov_n`` that the rover's fixes share, which the UAV's filter estimates
+as a bias state of this rover rather than averaging it away. It holds the rover's own
+position covariance, the centre model's, and the part the rover's attitude error
+causes, ``[r x] cov_att [r x]^T``: that one moves a fix across the line of sight by
+the range times the angle, the same along one track (a turret following the UAV, a
+UAV flying in the plane) but turning with the bearing and changing sign between
+crossings on opposite sides. A first-order Gauss-Markov process with a correlation
+time of a few seconds (``bias_tau_s``, 5 s) covers both: common along a track, free to
+change between crossings; for the position part, which is constant, it is the
+conservative choice (the filter never holds more than the declared prior about it).
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ import numpy as np
 from ..errors import InputError
 from ..wire import RelativeFix
 
-__all__ = ["CrossingConfig", "CrossingAggregator"]
+__all__ = ["CrossingConfig", "CrossingAggregator", "attitude_cov_n"]
 
 
 @dataclass(frozen=True)
@@ -53,8 +57,7 @@ class CrossingConfig:
     gap_s : a track whose target was not detected for this long has ended.
     complete_max_s : a segment that ended this short is a complete crossing.
     half_extent_m : the UAV box's half extent along the plane normal (h).
-    bias_tau_s : correlation time of the shared error (the rover's own position error
-        and the centre model's), s.
+    bias_tau_s : correlation time declared for the shared error, s.
     scan_period_s : time between scans.
     """
 
@@ -62,7 +65,7 @@ class CrossingConfig:
     gap_s: float = 0.06
     complete_max_s: float = 0.4
     half_extent_m: float = 0.35
-    bias_tau_s: float = 600.0
+    bias_tau_s: float = 5.0
     scan_period_s: float = 0.025
 
     def __post_init__(self) -> None:
@@ -72,11 +75,22 @@ class CrossingConfig:
                 raise InputError(f"CrossingConfig.{f.name} must be finite and > 0, got {v}")
 
 
+def attitude_cov_n(r_n: np.ndarray, cov_att_n: np.ndarray) -> np.ndarray:
+    """Covariance (m^2) a rover's attitude error adds to a point ``r_n`` (m) away from it.
+
+    ``dp = phi x r`` with ``phi`` the rover's attitude error in n:
+    ``cov = [r x] cov_att [r x]^T``.
+    """
+    x, y, z = r_n
+    S = np.array([[0.0, z, -y], [-z, 0.0, x], [y, -x, 0.0]])   # phi x r = S @ phi
+    return S @ cov_att_n @ S.T
+
+
 class _Segment:
     __slots__ = ("fixes", "normal_n", "shared", "t_first", "t_last")
 
     def __init__(self, fix: RelativeFix, normal_n: np.ndarray,
-                 shared: tuple[np.ndarray, float]) -> None:
+                 shared: tuple[np.ndarray, float, np.ndarray]) -> None:
         self.fixes = [fix]
         self.normal_n = normal_n
         self.shared = shared
@@ -91,12 +105,14 @@ class CrossingAggregator:
         self._open: dict[str, _Segment] = {}
 
     def add(self, fix: RelativeFix, normal_n: np.ndarray, pos_cov_n: np.ndarray,
-            centre_var_m2: float) -> list[RelativeFix]:
+            centre_var_m2: float, att_cov_n: np.ndarray) -> list[RelativeFix]:
         """Add one scan's fix; returns the fixes of the segments it closes.
 
         ``normal_n`` (3,): the scan plane's normal in n; ``pos_cov_n`` (3, 3) m^2: the
         rover's own position covariance (a part of ``fix.cov_n``); ``centre_var_m2``: the
-        variance per axis of the centre model's error, common to the rover's fixes.
+        variance per axis of the centre model's error, common to the rover's fixes;
+        ``att_cov_n`` (3, 3) m^2: the part of ``fix.cov_n`` the rover's attitude error
+        causes (`attitude_cov_n`).
         """
         out = []
         seg = self._open.get(fix.target)
@@ -106,7 +122,8 @@ class CrossingAggregator:
         if seg is None:
             self._open[fix.target] = _Segment(fix, np.asarray(normal_n, float),
                                               (np.asarray(pos_cov_n, float),
-                                               float(centre_var_m2)))
+                                               float(centre_var_m2),
+                                               np.asarray(att_cov_n, float)))
         else:
             seg.fixes.append(fix)
             seg.t_last = fix.t
@@ -124,8 +141,9 @@ class CrossingAggregator:
         n_scans = len(fx)
         t = float(np.mean([f.t for f in fx]))
         p = np.mean([f.p_n for f in fx], axis=0)
-        pos_cov, centre_var = seg.shared
-        cov = np.mean([f.cov_n for f in fx], axis=0) - pos_cov
+        pos_cov, centre_var, att_cov = seg.shared
+        # The scan's own part: its chain covariance without the rover's pose terms.
+        cov = np.mean([f.cov_n for f in fx], axis=0) - pos_cov - att_cov
         nrm = seg.normal_n / np.linalg.norm(seg.normal_n)
         duration = seg.t_last - seg.t_first + cfg.scan_period_s
         if complete and duration <= cfg.complete_max_s:
@@ -138,7 +156,9 @@ class CrossingAggregator:
         # part); the shared part goes on top, whole.
         Pn = np.outer(nrm, nrm)
         Q = np.eye(3) - Pn
-        shared = pos_cov + centre_var * np.eye(3)
+        w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+        cov = (V * np.maximum(w, 0.0)) @ V.T
+        shared = pos_cov + att_cov + centre_var * np.eye(3)
         shared = 0.5 * (shared + shared.T)
         cov = Q @ cov @ Q + var_n * Pn + shared
         cov = 0.5 * (cov + cov.T)
