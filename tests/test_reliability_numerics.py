@@ -41,9 +41,13 @@ def _ekf():
 
 
 def _health(ekf):
-    """(relative asymmetry of P, |q| - 1, every number finite); raises if P has no Cholesky."""
+    """(relative asymmetry of P, |q| - 1, every number finite); raises if P has no Cholesky.
+
+    A source-bias block no sender has held yet has zero variance (known zero, never
+    observed): P is tested on the states with a variance."""
     P = ekf.P
-    np.linalg.cholesky(P)
+    used = np.diag(P) > 0.0
+    np.linalg.cholesky(P[np.ix_(used, used)])
     asym = float(np.max(np.abs(P - P.T)) / np.max(np.abs(P)))
     finite = all(np.all(np.isfinite(x)) for x in (P, ekf.p_n, ekf.v_n, ekf.q_nb,
                                                   ekf.accel_bias_m_s2, ekf.gyro_bias_rad_s))
@@ -203,7 +207,9 @@ def test_swarm_large_keeps_every_filter_healthy():
             asym, dq, finite = _health(agent.ekf)
             assert finite and asym <= 1e-9 and dq <= 1e-9, (agent.id, t, asym, dq)
             worst["asym"], worst["dq"] = max(worst["asym"], asym), max(worst["dq"], dq)
-            checks.append(float(np.linalg.eigvalsh(agent.ekf.P).min()))
+            P = agent.ekf.P
+            used = np.diag(P) > 0.0
+            checks.append(float(np.linalg.eigvalsh(P[np.ix_(used, used)]).min()))
 
     runner.on_state = on_state
     result = runner.run()
