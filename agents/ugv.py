@@ -48,7 +48,9 @@ __all__ = ["UgvAgent", "SCAN_PERIOD_S"]
 log = logging.getLogger(__name__)
 
 SCAN_PERIOD_S = SWEEP_GRID_S
-_CENTRE_COMMON_VAR_M2 = 0.03**2   # centre-model error common to a crossing's scans
+# The centre model's error common to a crossing's scans: the model centre's measured offset
+# (0.020 m, tests/test_detect_centre.py).
+_CENTRE_COMMON_VAR_M2 = 0.02**2
 
 
 class UgvAgent(Agent):
