@@ -224,3 +224,27 @@ def test_more_senders_than_bias_states_take_the_longest_silent_ones_state():
     mgr, err = _flight(offsets, t1=6.0, n_bias=2)
     assert len(mgr.biases()) == 2 and err < 0.2
     assert sum(mgr.fused.values()) > 20
+
+
+def test_a_run_scores_each_source_bias_against_the_truth_and_plots_it(tmp_path):
+    """Given a UavMetrics fed with one source's bias, the metrics hold its error statistics,
+    the series its 1 Hz samples, and bias_plots draws one figure per UAV with sources."""
+    from swarm_relnav.sim.metrics import UavMetrics, build_series
+    from swarm_relnav.sim.plots import bias_plots
+
+    m = UavMetrics(("radio", "laser"))
+    for k in range(30):
+        t = 0.5 * k
+        m.add_sample(t, [0, 0, 0], [0.01, 0, 0], np.eye(3) * 1e-4)
+        m.add_source_sample(t, "laser/ugv1", [0.05, 0.0, 0.0], B_LASER, [0.04, 0.0, 0.0],
+                            flagged=k > 25)
+    m.add_jump(2.0)
+    d = m.to_dict()
+    src = d["sources"]["laser/ugv1"]
+    assert src["samples"] == 30 and src["bias_err_rms_m"] == pytest.approx(0.01)
+    assert src["bias_nees_in95_frac"] == 1.0 and src["flagged_frac"] == pytest.approx(4 / 30)
+    assert d["anees_pos"] == pytest.approx(1.0) and d["source_jumps"]["count"] == 1
+    series = build_series({"uav1": m})
+    assert len(series["uavs"]["uav1"]["sources"]["laser/ugv1"]["t_s"]) == 15
+    paths = bias_plots(series, tmp_path, "test")
+    assert [p.name for p in paths] == ["source_bias_uav1.png"] and paths[0].stat().st_size > 0

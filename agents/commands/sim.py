@@ -92,12 +92,13 @@ def run(args: argparse.Namespace) -> int:
     print(summary_table(metrics, paper=sc.paper_comparison))
     written = [out / "metrics.json", out / "series.json", resolved]
     if not args.no_plots and not args.no_trace:
-        from swarm_relnav.sim.plots import make_plots
+        from swarm_relnav.sim.plots import bias_plots, make_plots
         from swarm_relnav.sim.trace import read_trace
 
         extras = {"ugvs": {g.id: g.position_n_m for g in sc.ugvs},
                   "beacons": {b.id: b.position_n_m for b in sc.beacons}}
         with Progress.activity("drawing the plots"):
             written += make_plots(read_trace(out), out, sc.name, extras)
+            written += bias_plots(build_series(runner.uav_metrics), out, sc.name)
     print("wrote " + ", ".join(str(p.name) for p in written) + f" in {out}/")
     return 128 + got[0] if got else 0

@@ -22,6 +22,10 @@ Files (``UAV``/``UGV`` are agent ids):
     The aiding mode over time and the fixes fused by kind.
 ``overview.png`` (only for runs with more than one UAV)
     Every UAV's truth path in top view, with UGV and beacon positions from ``extras``.
+``source_bias_UAV.png`` (`bias_plots`, from ``series.json``; UAVs whose sources declare a
+    shared error)
+    Per source and axis of n: the filter's estimate of the error the source's fixes
+    share, its ±3σ band, and the simulated truth of it.
 """
 
 from __future__ import annotations
@@ -35,7 +39,8 @@ from matplotlib.lines import Line2D
 
 from swarm_relnav.sim.trace import Trace
 
-__all__ = ["MAX_LINE_POINTS", "MAX_SCATTER_POINTS", "PAPER_FOV_RAD", "make_plots"]
+__all__ = ["MAX_LINE_POINTS", "MAX_SCATTER_POINTS", "PAPER_FOV_RAD", "make_plots",
+           "bias_plots"]
 
 MAX_LINE_POINTS = 2000
 MAX_SCATTER_POINTS = 20000
@@ -445,4 +450,41 @@ def make_plots(trace: Trace, out_dir: str | Path, scenario_name: str,
         paths.append(_laser_plane(d, ugv, scenario_name, fov, out))
     if len(trace.uavs) > 1:
         paths.append(_overview(trace, scenario_name, extras, out))
+    return paths
+
+
+def bias_plots(series: dict, out_dir: str | Path, scenario_name: str) -> list[Path]:
+    """``source_bias_UAV.png`` for every UAV of a ``series.json`` document with sources.
+
+    Rows: the UAV's sources (``KIND/SRC``); columns: the n, e, d components of the
+    estimated shared error with its ±3σ band and the simulated truth, m.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for uav, s in series.get("uavs", {}).items():
+        sources = s.get("sources") or {}
+        if not sources:
+            continue
+        fig = Figure(figsize=(12.0, 2.4 * len(sources) + 0.8))
+        axes = fig.subplots(len(sources), 3, squeeze=False, sharex=True)
+        for row, (name, d) in enumerate(sorted(sources.items())):
+            t = np.asarray(d["t_s"], float)
+            est, std = np.asarray(d["bias_n"], float), np.asarray(d["bias_std_n"], float)
+            true = np.asarray(d["bias_true_n"], float)
+            for col, axis in enumerate("ned"):
+                ax = axes[row][col]
+                if len(t):
+                    ax.fill_between(t, est[:, col] - 3 * std[:, col], est[:, col] + 3 * std[:, col],
+                                    color=_C_EST, alpha=0.2, lw=0, label="estimate ±3σ")
+                    ax.plot(t, est[:, col], color=_C_EST, lw=1.0, label="estimate")
+                    ax.plot(t, true[:, col], color=_C_TRUTH, lw=1.0, ls="--", label="truth")
+                ax.set_ylabel(f"{name}\nb_{axis} [m]" if col == 0 else f"b_{axis} [m]")
+                ax.grid(True, alpha=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel("t [s]")
+        axes[0][0].legend(loc="upper right", fontsize="small")
+        fig.suptitle(f"{scenario_name}: {uav}, the error each source's fixes share")
+        fig.tight_layout()
+        paths.append(_save(fig, out / f"source_bias_{uav}.png"))
     return paths
