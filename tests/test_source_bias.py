@@ -248,3 +248,17 @@ def test_a_run_scores_each_source_bias_against_the_truth_and_plots_it(tmp_path):
     assert len(series["uavs"]["uav1"]["sources"]["laser/ugv1"]["t_s"]) == 15
     paths = bias_plots(series, tmp_path, "test")
     assert [p.name for p in paths] == ["source_bias_uav1.png"] and paths[0].stat().st_size > 0
+
+
+def test_the_autopilot_gets_the_total_position_covariance():
+    """With source biases in the state, what goes to MAVLink is P[p, p]: the uncertainty of
+    the true position (the shared errors are states, so it includes them)."""
+    from swarm_relnav.mavlink import NavEstimate
+
+    offsets = {("radio", "as4-x"): np.zeros(3), ("laser", "ugv1"): np.zeros(3)}
+    mgr, _ = _flight(offsets, t1=4.0)
+    est = NavEstimate.from_ekf(mgr.ekf, aiding=mgr.mode)
+    np.testing.assert_allclose(est.P_pos_n, mgr.ekf.pos_cov_n, rtol=1e-12, atol=1e-18)
+    # Two sources each declaring (0.2 m)^2 shared: the position cannot be known better
+    # than what one fix's shared part and the take-off prior leave.
+    assert np.all(np.sqrt(np.diag(est.P_pos_n)) > 0.02)
