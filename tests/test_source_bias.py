@@ -169,11 +169,11 @@ def _flagged(mgr):
 def test_of_two_disagreeing_sources_the_biased_one_is_flagged_and_the_estimate_follows_the_other(
         biased):
     """Given a radio and a rover laser declaring the same shared covariance (0.2 m), one of
-    them 0.9 m off (4.5 sigma, inside the innovation gate), when the UAV flies 30 s from a
+    them 1 m off (5 sigma, inside the innovation gate), when the UAV flies 30 s from a
     known take-off point, then that one is flagged, the other is not, and the estimate
     stays with the honest one."""
     offsets = {("radio", "as4-x"): np.zeros(3), ("laser", "ugv1"): np.zeros(3)}
-    offsets[biased] = np.array([0.9, 0.0, 0.0])
+    offsets[biased] = np.array([1.0, 0.0, 0.0])
     mgr, err = _flight(offsets)
     assert _flagged(mgr) == {biased}
     assert mgr.health_summary()[f"{biased[0]}"] == "degraded"

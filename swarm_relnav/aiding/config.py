@@ -142,6 +142,8 @@ class AidingConfig:
     bias_alpha : false-alarm probability of the bias test: a sender whose estimated bias
         ``b`` has ``b^T B^-1 b`` above the chi-square(3) ``1 - bias_alpha`` quantile (``B`` its
         declared ``bias_cov_n``) disagrees with the others beyond what it declared.
+    bias_persist_s : it is flagged once the test has failed continuously for this long, s
+        (the test runs after every fusion: one failed test is not a fault).
     """
 
     kinds: tuple[str, ...] = ("radio", "laser")
@@ -151,6 +153,7 @@ class AidingConfig:
     max_senders: int = 16
     max_bias_sources: int = 4
     bias_alpha: float = 1e-3
+    bias_persist_s: float = 2.0
 
     def __post_init__(self) -> None:
         o = "AidingConfig"
@@ -177,6 +180,9 @@ class AidingConfig:
         _int(o, "max_seq_gap", self.max_seq_gap, lo=1)
         _int(o, "max_senders", self.max_senders, lo=1)
         _int(o, "max_bias_sources", self.max_bias_sources, lo=0)
+        object.__setattr__(self, "bias_persist_s", _number(o, "bias_persist_s",
+                                                           self.bias_persist_s, lo=0.0,
+                                                           lo_open=False))
         alpha = _number(o, "bias_alpha", self.bias_alpha, lo=0.0, lo_open=True)
         if not alpha < 1.0:
             raise ConfigError(f"{o}.bias_alpha: must be < 1, got {alpha}")
@@ -193,7 +199,7 @@ class AidingConfig:
         """Build from the ``[aiding]`` TOML table; ``where`` names file and table in errors.
 
         Keys: ``kinds``, ``max_seq_gap``, ``suspect_hold_s``, ``max_senders``,
-        ``max_bias_sources``, ``bias_alpha`` and one
+        ``max_bias_sources``, ``bias_alpha``, ``bias_persist_s`` and one
         sub-table per listed kind (keys of `SourceConfig`), which overrides that kind's
         defaults key by key. Anything else is a ConfigError naming ``where`` and the key.
         """

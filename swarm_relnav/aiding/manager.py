@@ -17,8 +17,9 @@ Two kinds of fix reach the filter:
   when two disagree the one with the tighter prior pulls the estimate, and a source that
   joins or returns moves its own bias, not the estimate. After each such fusion every
   held bias ``b`` is tested against its declared ``B``: ``b^T B^-1 b`` above the
-  chi-square(3) ``1 - bias_alpha`` quantile flags the sender (it disagrees with the
-  others beyond what it declared; logged, and its kind reports "degraded"). With two or
+  chi-square(3) ``1 - bias_alpha`` quantile for ``bias_persist_s`` flags the sender (it
+  disagrees with the others beyond what it declared; logged, and its kind reports
+  "degraded"). With two or
   more other senders fused within their ``stale_after_s``, the flagged sender with the
   largest test value is excluded for ``suspect_hold_s`` and until a fix of it agrees with
   the estimate within its declared ``cov_n`` (outvoted, the way receiver
@@ -352,7 +353,11 @@ class AidingManager:
             s.bias_n = b
             s.bias_std_n = np.sqrt(np.diag(cov))
             s.bias_nis = float(b @ self._slot_B_inv[slot] @ b)
-            flagged = s.bias_nis > self._bias_limit
+            if s.bias_nis > self._bias_limit:
+                s.over_since_s = min(s.over_since_s, now)
+            else:
+                s.over_since_s = math.inf
+            flagged = now - s.over_since_s >= self.config.bias_persist_s
             if flagged != s.flagged:
                 s.flagged = flagged
                 event = "flagged" if flagged else "cleared"

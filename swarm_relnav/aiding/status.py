@@ -44,7 +44,8 @@ class SenderStatus:
     bias_slot : the filter's source-bias block its fixes use (None: its fixes declare no
         shared error, or it holds none now); bias_n, bias_std_n : (3,) that bias's estimate
         and standard deviation, m in n; bias_nis : ``b^T B^-1 b`` against its declared
-        ``B``; flagged : bias_nis above the test's limit (it disagrees with the others);
+        ``B``; over_since_s : since when bias_nis has been above the test's limit, s;
+        flagged : above it for ``bias_persist_s`` (it disagrees with the others);
         excluded_until_s : a flagged sender outvoted by two or more others is not fused
         before this time, s.
     """
@@ -70,6 +71,7 @@ class SenderStatus:
     bias_n: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     bias_std_n: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     bias_nis: float = math.nan
+    over_since_s: float = math.inf
     flagged: bool = False
     excluded_until_s: float = -math.inf
 
