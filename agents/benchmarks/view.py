@@ -1,96 +1,142 @@
-"""Live-view benchmark: Zenoh sample to the Foxglove WebSocket server (``view``'s bridge).
+"""Live-view benchmark: ``view`` fed by ``swarm_large`` at the simulator's full speed.
 
-One process: a publishing session and the bridge's session, peers on loopback. The
-publisher sends swarm_large-like traffic (a UAV state and a laser fix per tick, paced) and
-the bridge (`agents.viz.bridge.ZenohBridge`) forwards each message to a WebSocket server
-and an MCAP writer on one sink, so every log call encodes and hands the message on. The
-row is the bridge's own figure: from the sample's arrival (decoded, queued) to the return
-of its last log call. Skipped when the Foxglove SDK is not installed.
+Three processes on loopback. This one is ``view``: the bridge
+(`agents.viz.bridge.ZenohBridge` on a peer session listening on a free port), its
+`agents.viz.sink.FoxgloveSink` and the Foxglove WebSocket server, as the command builds
+them. ``_view_feed`` runs ``swarm_large`` in the simulator with no pacing and puts every
+message its agents publish, as they publish it, on a session linked to the bridge.
+``_view_client`` is a WebSocket client subscribed to every channel the server advertises.
+
+The feed runs a warm-up (every agent's channels exist, the client has subscribed to all
+of them) and holds; then the timed part runs. Rows:
+
+- ``view_swarm_large_p50`` / ``_p99``: per message of the timed part, from its sample
+  decoded on Zenoh's thread to the return of its last log call (then it is in the send
+  queue of every subscribed client);
+- ``view_swarm_large_dropped``: messages of the whole run the feed put that the bridge
+  did not forward (lost on Zenoh, dropped from the bridge's queue, undecodable), plus
+  the messages logged in the timed part that the client did not receive;
+- ``view_swarm_large_rate``: the feed's messages per wall second in the timed part.
+
+Skipped when the Foxglove SDK or the ``websockets`` package is not installed.
 """
 
 from __future__ import annotations
 
-import socket
-import tempfile
+import json
+import subprocess
+import sys
 import time
-from pathlib import Path
-
-import numpy as np
 
 from agents.benchmarks import Benchmark, Row
 from swarm_relnav.bus import RelnavBus, zenoh_config
 from swarm_relnav.sim.metrics import LatencyStats
-from swarm_relnav.wire import NavState, RelativeFix
 
-TICKS = 1000
-PERIOD_S = 0.002          # 1000 messages/s, paced by sleeping so the bridge thread gets the GIL
 TARGET_MS = 2.0
+WARMUP_S = 3.0            # simulated s before the timed part
+DURATION_S = 63.0         # simulated s of the whole feed run
+WAIT_S = 60.0             # deadline of each wait (reached only on a failure)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _child(module: str, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", f"agents.benchmarks.{module}", *args],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
 
 
-def _view_latency() -> list[Row]:
+def _line(p: subprocess.Popen, what: str) -> str:
+    line = p.stdout.readline()
+    if not line:
+        raise RuntimeError(f"view benchmark: {what}: the child exited ({p.wait()})")
+    return line.strip()
+
+
+def _wait(predicate, what: str | None) -> bool:
+    """Poll ``predicate`` until it holds (True) or `WAIT_S` passed: then raise naming
+    ``what``, or return False when ``what`` is None."""
+    deadline = time.monotonic() + WAIT_S
+    while not predicate():
+        if time.monotonic() > deadline:
+            if what is None:
+                return False
+            raise RuntimeError(f"view benchmark: {what} not within {WAIT_S:g} s")
+        time.sleep(0.01)
+    return True
+
+
+def _ask(client: subprocess.Popen) -> dict:
+    client.stdin.write("count\n")
+    client.stdin.flush()
+    return json.loads(_line(client, "client count"))
+
+
+def _stop(p: subprocess.Popen) -> None:
+    """End of input ends the client (it closes its WebSocket) and a held feed; then kill."""
+    p.stdin.close()
     try:
-        import foxglove
+        p.wait(5.0)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait()
+    p.stdout.close()
+
+
+def _view_swarm_large() -> list[Row]:
+    try:
+        import foxglove  # noqa: F401
+        import websockets  # noqa: F401
     except ImportError:
         return []
+    from agents.runner import free_loopback_port
     from agents.viz.bridge import ZenohBridge
     from agents.viz.observer import JSON_SCHEMAS, VizObserver
+    from agents.viz.outputs import start_server
     from agents.viz.sink import FoxgloveSink
 
-    port = _free_port()
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     sink = FoxgloveSink(JSON_SCHEMAS)
-    server = foxglove.start_server(port=0, context=sink.context)
-    with tempfile.TemporaryDirectory() as tmp, \
-            RelnavBus.open(zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{port}"]),
-                           clock=time.perf_counter) as view_bus, \
-            RelnavBus.open(zenoh_config(mode="peer",
-                                        connect=[f"tcp/127.0.0.1:{port}"])) as pub:
-        writer = foxglove.open_mcap(Path(tmp) / "bench.mcap", context=sink.context)
-        bridge = ZenohBridge(view_bus, VizObserver(sink))
-        deadline = time.monotonic() + 10.0
-        while bridge.forwarded == 0:              # links up: the first sample got through
-            if time.monotonic() > deadline:
-                raise RuntimeError("view benchmark: no sample reached the bridge in 10 s")
-            pub.publish(_state(0, 0.0))
-            time.sleep(0.01)
-        bridge.latency = LatencyStats()
-        n0 = bridge.forwarded
-        t_next = time.perf_counter()
-        for k in range(1, TICKS + 1):
-            t = k * 0.01
-            pub.publish(_state(k, t))
-            pub.publish(_fix(k, t))
-            t_next += PERIOD_S
-            time.sleep(max(0.0, t_next - time.perf_counter()))
-        deadline = time.monotonic() + 10.0
-        while bridge.forwarded - n0 < 2 * TICKS and time.monotonic() < deadline:
-            time.sleep(0.01)
-        bridge.close()
-        writer.close()
-    server.stop()
-    sink.close()
+    server = start_server("swarm-relnav view bench", "127.0.0.1", 0, sink.context)
+    children: list[subprocess.Popen] = []
+    try:
+        with RelnavBus.open(zenoh_config(mode="peer", listen=[endpoint]),
+                            clock=time.perf_counter) as bus:
+            bridge = ZenohBridge(bus, VizObserver(sink))
+
+            def taken() -> int:
+                return bridge.forwarded + bridge.errors + bridge.dropped
+
+            feed = _child("_view_feed", endpoint, str(DURATION_S), str(WARMUP_S))
+            children.append(feed)
+            n_warm = int(_line(feed, "warm-up").removeprefix("warm "))
+            _wait(lambda: taken() >= n_warm, "the warm-up's messages in the bridge")
+            client = _child("_view_client", f"ws://127.0.0.1:{server.port}")
+            children.append(client)
+            _wait(lambda: _ask(client)["subscribed"] >= len(sink.topics()),
+                  "the client's subscriptions")
+            received0 = _ask(client)["received"]
+            logged0 = sink.logged
+            bridge.latency = LatencyStats()
+            feed.stdin.write("go\n")
+            feed.stdin.flush()
+            done = json.loads(_line(feed, "the feed's end"))
+            _wait(lambda: taken() >= done["published"], "every message of the feed")
+            bridge.close()
+            logged = sink.logged - logged0
+            _wait(lambda: _ask(client)["received"] - received0 >= logged, None)
+            unsent = logged - (_ask(client)["received"] - received0)
+    finally:
+        for p in children:
+            _stop(p)
+        server.stop()
+        sink.close()
+    dropped = done["published"] - bridge.forwarded + max(unsent, 0)
     p50 = bridge.latency.p50_ms()
-    lost = 2 * TICKS - (bridge.forwarded - n0)
-    return [Row("view_latency_p50", p50, "ms", f"<= {TARGET_MS:g} ms, {lost} lost",
-                p50 <= TARGET_MS and lost == 0),
-            Row("view_latency_p99", bridge.latency.p99_ms(), "ms", "", None)]
-
-
-def _state(seq: int, t: float) -> NavState:
-    return NavState("uav1", seq, t, "uav", np.array([t, 1.0, -10.0]), np.array([1.0, 0, 0]),
-                    np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.1, 0.1, 0.2]), "radio")
-
-
-def _fix(seq: int, t: float) -> RelativeFix:
-    return RelativeFix("ugv1", seq, t, "laser", "uav1", np.array([t, 1.0, -10.0]),
-                       np.diag([0.01, 0.02, 0.03]), np.array([8.0, 0.1, -4.5]),
-                       np.array([0.0, 0.0, -0.5]), 14, 3, 0.8, "centroid")
+    rate = done["timed"] / done["timed_wall_s"]
+    return [Row("view_swarm_large_p50", p50, "ms", f"<= {TARGET_MS:g} ms, 0 dropped",
+                p50 <= TARGET_MS and dropped == 0),
+            Row("view_swarm_large_p99", bridge.latency.p99_ms(), "ms", "", None),
+            Row("view_swarm_large_dropped", float(dropped), "messages", "0", dropped == 0),
+            Row("view_swarm_large_rate", rate, "msg/s", "the simulator's full speed", None)]
 
 
 def benchmarks() -> list[Benchmark]:
-    return [Benchmark("view_latency", _view_latency)]
+    return [Benchmark("view_swarm_large", _view_swarm_large)]

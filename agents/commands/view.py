@@ -59,8 +59,8 @@ def run(args: argparse.Namespace) -> int:
             stop.wait()
             bridge.close()
         print(f"view: forwarded {bridge.forwarded}, undecodable {bridge.errors}, "
-              f"dropped {bridge.dropped}, latency p50 {bridge.latency.p50_ms() or 0:.3f} ms",
-              flush=True)
+              f"dropped {bridge.dropped}, lost {bridge.lost}, "
+              f"latency p50 {bridge.latency.p50_ms() or 0:.3f} ms", flush=True)
         return 0
     finally:
         server.stop()

@@ -30,7 +30,8 @@ class ZenohBridge:
 
     ``bus`` must stamp receive times with ``time.perf_counter`` (its ``clock``).
     Counters: ``forwarded``, ``errors`` (undecodable or on the wrong key, e.g. the
-    simulator's handshake probes), ``dropped`` (queue overflow).
+    simulator's handshake probes), ``dropped`` (queue overflow), ``lost`` (gaps in the
+    senders' sequence numbers: samples that never arrived).
     """
 
     def __init__(self, bus: RelnavBus, observer: VizObserver) -> None:
@@ -58,6 +59,10 @@ class ZenohBridge:
     @property
     def dropped(self) -> int:
         return self.sub.dropped
+
+    @property
+    def lost(self) -> int:
+        return self.sub.seq.lost
 
     def close(self) -> None:
         """Stop the thread (what is still queued is not forwarded) and the subscription."""
