@@ -17,6 +17,7 @@ import ipaddress
 import itertools
 import json
 import os
+import queue
 import re
 import shutil
 import signal
@@ -41,13 +42,24 @@ from swarm_relnav.bus import (
     Received,
     RelnavBus,
     Subscription,
+    alive_subscription_key,
     key_of,
+    state_key,
     swarm_keyexpr,
     zenoh_config,
 )
 from swarm_relnav.radio import anchor_set_id
 from swarm_relnav.wire import Health, NavState, RelativeFix, Scan
-from tests.conftest import free_tcp_port, make_fix, make_health, make_scan, make_state
+from tests.conftest import (
+    AGENTS,
+    ChildProcess,
+    free_tcp_port,
+    make_fix,
+    make_health,
+    make_scan,
+    make_state,
+    wait_matched,
+)
 
 pytestmark = pytest.mark.processes
 
@@ -317,6 +329,81 @@ def test_a_peer_mode_session_gets_no_more_than_its_identity(usrpwd):
         cannot_deliver(peer, state("uav2", "uav"), state("ugv1", "ugv"), seen)
         until_delivered(ugv2, lambda: state("ugv2", "ugv"), got)
         cannot_deliver(ugv2, fix("ugv2", target="unknown"), state("ugv2", "ugv"), got)
+
+
+class Echoed:
+    """The JSON lines an ``echo`` process printed, kept; waits with a deadline."""
+
+    def __init__(self, proc: ChildProcess) -> None:
+        self.proc = proc
+        self.all: list[dict] = []
+
+    def _take(self, timeout_s: float) -> None:
+        try:
+            line = self.proc.lines.get(timeout=timeout_s)
+        except queue.Empty:
+            return
+        if line is None:
+            self.proc.lines.put(None)
+            raise AssertionError(f"echo ended: {self.proc.stderr_tail()[-2000:]}")
+        self.all.append(json.loads(line))
+
+    def printed(self, msg) -> bool:
+        return any(d.get("key") == key_of(msg) and d.get("t") == msg.t for d in self.all)
+
+    def wait(self, msg, timeout_s: float = WAIT_S) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not self.printed(msg):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise AssertionError(f"echo did not print {key_of(msg)} at t={msg.t}")
+            self._take(min(left, 0.05))
+
+
+def test_echo_and_view_log_in_as_the_read_only_observer(usrpwd, spawn):
+    """Given the swarm_large ACL and `view` and `echo` started with the generated
+    observer config, when ugv1 publishes, then both receive its messages; when the
+    observer's credentials put a fix as ugv1, a state and a health, none is delivered."""
+    out, ep = usrpwd
+    as_observer = ["--zenoh-config", str(out / f"client-{OBSERVER}.json5"), "--connect", ep]
+    view = spawn([*AGENTS, "view", "--port", "0", *as_observer])
+    view.expect(r"view: ws://\S+ swarm default", timeout_s=60)
+    with client(out, "ugv1", ep) as ugv, client(out, OBSERVER, ep) as obs:
+        # view's subscription has reached the router and ugv1's session.
+        probe = ugv.session.declare_publisher(state_key("ugv1"))
+        wait_matched(probe, WAIT_S)
+        probe.undeclare()
+        echo = Echoed(spawn([*AGENTS, "echo", swarm_keyexpr(), *as_observer]))
+        deadline = time.monotonic() + WAIT_S
+        while True:
+            sent = ugv.publish(fix("ugv1"))
+            try:
+                echo.wait(sent, timeout_s=0.2)
+                break
+            except AssertionError:
+                if time.monotonic() > deadline:
+                    raise
+        legit = [ugv.publish(m) for m in (fix("ugv1"), state("ugv1", "ugv"), scan("ugv1"),
+                                          health("ugv1"))]
+        for m in legit:
+            echo.wait(m)
+        # The observer's session sends its puts (it knows echo's subscription) ...
+        probe = obs.session.declare_publisher(state_key(OBSERVER))
+        wait_matched(probe, WAIT_S)
+        probe.undeclare()
+        forbidden = []
+        for _ in range(10):
+            forbidden += [obs.publish(m) for m in (fix("ugv1"), state(OBSERVER, "uav"),
+                                                   health(OBSERVER))]
+            echo.wait(ugv.publish(state("ugv1", "ugv")))
+        # ... and the router has judged them when it answers a later query of that session.
+        list(obs.session.liveliness().get(alive_subscription_key(None)))
+        echo.wait(ugv.publish(state("ugv1", "ugv")))
+        assert not [m for m in forbidden if echo.printed(m)]
+        assert echo.proc.stop() == 0
+    assert view.stop() == 0
+    summary = view.expect(r"view: forwarded (\d+), undecodable 0, dropped 0, lost 0")
+    assert int(summary[1]) >= len(legit) + 11
 
 
 def test_a_session_without_valid_credentials_cannot_open(usrpwd):
