@@ -11,9 +11,9 @@ from agents.runner import SwarmRunner
 from agents.scenario import load_scenario
 from agents.uav import UavAgent
 from agents.world import World
-from swarm_relnav.bus import RelnavBus, fix_key, zenoh_config
+from swarm_relnav.bus import fix_key
 from swarm_relnav.sim.trace import read_trace
-from tests.conftest import free_tcp_port, wait_matched, wait_until
+from tests.conftest import wait_matched, wait_until
 
 
 def _after(trace, uav, t0, t1=np.inf):
@@ -71,8 +71,10 @@ def test_fallback_rows_hold_on_other_seeds(tmp_path, seed):
     assert doc["bus"]["dropped"] == 0
 
 
-def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(tmp_path):
-    """No project code on the publisher's side: msgpack and zenoh only, per the README."""
+def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(
+        tmp_path, relnav_router, relnav_session):
+    """No project code on the publisher's side: msgpack and zenoh only, per the README; a
+    client of the plugin's router, as is the UAV's session."""
     text = open(load_scenario("paper_circle").source).read()
     text = text.replace('kinds = ["laser"]', 'kinds = ["radio", "laser", "camera"]')
     text = text.replace("[[ugv]]", "[[ugv_unused]]", 1)
@@ -82,12 +84,11 @@ def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(
     path.write_text(head + rest)
     sc = load_scenario(str(path))
     world = World(sc, 1)
-    port = free_tcp_port()
-    bus = RelnavBus.open(zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{port}"]))
+    bus = relnav_session.bus
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", '"client"')
     conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("connect/endpoints", f'["tcp/127.0.0.1:{port}"]')
+    conf.insert_json5("connect/endpoints", f'["{relnav_router.endpoint}"]')
     cam = zenoh.open(conf)
     try:
         uav = UavAgent(sc.uavs[0], sc, world, bus, 1)
@@ -123,4 +124,3 @@ def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(
         assert np.linalg.norm(uav.ekf.p_n - traj.p_n(uav.ekf.t)) < 0.5
     finally:
         cam.close()
-        bus.close()

@@ -90,14 +90,16 @@ def test_a_bad_set_is_one_line_before_anything_runs(tmp_path, capsys, command, s
     assert not out.exists()
 
 
-def test_an_agent_with_another_resolved_scenario_refuses_to_join(tcp_port):
+def test_an_agent_with_another_resolved_scenario_refuses_to_join(relnav_router, relnav_session):
+    """Two agents' sessions, clients of the plugin's router, agree on the epoch only when
+    their resolved scenarios agree."""
     from agents.realtime import ScenarioMismatchError, agree_epoch
-    from swarm_relnav.bus import RelnavBus, zenoh_config
+    from swarm_relnav.bus import RelnavBus
 
     mine = scenario_digest(load_scenario("paper_circle"))
     theirs = scenario_digest(load_scenario("paper_circle", [parse_set("uav.uav1.takeoff_s=8.0")]))
-    a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{tcp_port}"]))
-    b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{tcp_port}"]))
+    a = relnav_session.bus
+    b = RelnavBus.open(relnav_router.client_config())
     services = []
     try:
         first, svc = agree_epoch(a.session, "mix", "ugv1", wait_s=0.3, settle_s=0.1,
@@ -112,4 +114,3 @@ def test_an_agent_with_another_resolved_scenario_refuses_to_join(tcp_port):
         for svc in services:
             svc.close()
         b.close()
-        a.close()

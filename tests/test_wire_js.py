@@ -23,7 +23,7 @@ import zenoh
 from swarm_relnav.aiding import AidingConfig, AidingManager
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.wire import RelativeFix, decode
-from tests.conftest import free_tcp_port, wait_until
+from tests.conftest import wait_until
 
 JS = Path(__file__).parent / "js"
 G_M_S2 = 9.81
@@ -69,27 +69,15 @@ def test_integral_doubles_arrive_as_integers_and_decode_as_floats() -> None:
     assert fix.p_n.dtype == np.float64 and fix.kind == "camera" and fix.src == "jscam1"
 
 
-def _session(mode: str, *, listen: str | None = None, connect: str | None = None):
-    conf = zenoh.Config()
-    conf.insert_json5("mode", f'"{mode}"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    if listen:
-        conf.insert_json5("listen/endpoints", f'["{listen}"]')
-    if connect:
-        conf.insert_json5("connect/endpoints", f'["{connect}"]')
-    return zenoh.open(conf)
-
-
-def test_js_encoded_fixes_through_a_router_are_fused_by_a_uav() -> None:
-    """A hovering UAV, its filter started 0.3 m off, fuses a JavaScript camera's fixes."""
+def test_js_encoded_fixes_through_a_router_are_fused_by_a_uav(relnav_router) -> None:
+    """A hovering UAV, its filter started 0.3 m off, fuses a JavaScript camera's fixes
+    (the plugin's router; two plain client sessions of it)."""
     true_p_n = (2.0, 1.0, -5.0)
     payloads = js_fixes(20, 1.0, 0.1, true_p_n)
-    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     key = "relnav/default/fix/camera/jscam1/uav1"
     inbox: queue.Queue = queue.Queue()
-    with _session("router", listen=endpoint) as _router, \
-            _session("client", connect=endpoint) as uav_side, \
-            _session("client", connect=endpoint) as js_side:
+    with zenoh.open(relnav_router.client_config()) as uav_side, \
+            zenoh.open(relnav_router.client_config()) as js_side:
         sub = uav_side.declare_subscriber(key, lambda s: inbox.put(bytes(s.payload)))
         pub = js_side.declare_publisher(key)
         wait_until(lambda: pub.matching_status.matching, 10.0, "the UAV's subscriber to match")
