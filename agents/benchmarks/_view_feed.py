@@ -7,8 +7,10 @@ to ENDPOINT: what a ``view`` linked to the swarm's Zenoh network receives from a
 running as fast as this machine runs it. Before the first put it waits until a
 subscriber on ENDPOINT matches its keys. At simulated time WARMUP_S it prints
 ``warm N`` (N: messages put so far) and holds until a ``go`` line on standard input; at
-the end it prints one JSON line: ``published`` (all), ``timed`` (after ``go``) and
-``timed_wall_s`` (wall time from ``go`` to the end).
+the end it prints one JSON line: ``published`` (all), ``timed`` (after ``go``),
+``timed_wall_s`` (wall time from ``go`` to the end) and ``put_s``: [key, seq, time] of
+each put after ``go``, the time (CLOCK_MONOTONIC, ``time.perf_counter``, s, which the
+processes of this machine share) taken just before the put.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ class Feed:
         self.warmup_s = warmup_s
         self.warm_count: int | None = None
         self.t_go: float | None = None
+        self.put_s: list[tuple[str, int, float]] = []
 
     def begin_step(self, t_s: float) -> None:
         if self.warm_count is None and t_s >= self.warmup_s:
@@ -50,7 +53,10 @@ class Feed:
             self.t_go = time.perf_counter()
 
     def published(self, key, msg) -> None:
-        self.bus.publish(msg)
+        t = time.perf_counter()
+        sent = self.bus.publish(msg)
+        if self.t_go is not None:
+            self.put_s.append((key, sent.seq, t))
 
     def scanned(self, agent, scan, pose) -> None:
         pass
@@ -87,7 +93,7 @@ def main(endpoint: str, duration_s: float, warmup_s: float) -> int:
         runner.run(threading.Event())
         wall_s = time.perf_counter() - feed.t_go
         print(json.dumps({"published": bus.published, "timed": bus.published - feed.warm_count,
-                          "timed_wall_s": wall_s}), flush=True)
+                          "timed_wall_s": wall_s, "put_s": feed.put_s}), flush=True)
     return 0
 
 
