@@ -7,6 +7,8 @@ Zenoh: poses, paths, UAV cuboids and 3σ ellipsoids, fixes, scans, health, aidin
 mode, σ series) and serves until Ctrl-C or SIGTERM. Prints
 ``view: ws://HOST:PORT swarm NAME`` when it serves and, at the end, what it forwarded.
 Open Foxglove (or Lichtblick), "Open connection", Foxglove WebSocket, that URL.
+Behind the router access control of ``swarm-relnav acl``, log in as the read-only
+observer: ``--zenoh-config DIR/client-observer.json5`` (docs/viewing.md).
 Needs the ``viz`` extra (the Foxglove SDK).
 """
 
