@@ -123,8 +123,10 @@ def test_sim_mcap_messages_decode_in_their_frames(sim_run):
 
 def test_agent_records_its_own_channels_and_bag(tmp_path):
     """A UAV agent alone (no fixes reach it) records its pose, truth, sigma and health to
-    MCAP, and its odometry to a ROS 2 bag stamped with the given epoch plus swarm time."""
-    sc = short_paper(tmp_path, 30.0, 1)
+    MCAP, and its odometry to a ROS 2 bag stamped with the given epoch plus swarm time.
+    The run lasts 10 wall seconds from an epoch 4 s ahead: an agent that takes longer
+    than that to start on a loaded machine joins late and still records most of it."""
+    sc = short_paper(tmp_path, 60.0, 1)
     f = tmp_path / "uav1.mcap"
     epoch = round(time.time() + 4, 3)
     pr = ChildProcess([*AGENTS, "agent", "uav", "--scenario", str(sc), "--id", "uav1",
