@@ -7,6 +7,8 @@ Zenoh: poses, paths, UAV cuboids and 3σ ellipsoids, fixes, scans, health, aidin
 mode, σ series) and serves until Ctrl-C or SIGTERM. Prints
 ``view: ws://HOST:PORT swarm NAME`` when it serves and, at the end, what it forwarded.
 Open Foxglove (or Lichtblick), "Open connection", Foxglove WebSocket, that URL.
+Behind the router access control of ``swarm-relnav acl``, log in as the read-only
+observer: ``--zenoh-config DIR/client-observer.json5`` (docs/viewing.md).
 Needs the ``viz`` extra (the Foxglove SDK).
 """
 
@@ -59,8 +61,8 @@ def run(args: argparse.Namespace) -> int:
             stop.wait()
             bridge.close()
         print(f"view: forwarded {bridge.forwarded}, undecodable {bridge.errors}, "
-              f"dropped {bridge.dropped}, latency p50 {bridge.latency.p50_ms() or 0:.3f} ms",
-              flush=True)
+              f"dropped {bridge.dropped}, lost {bridge.lost}, "
+              f"latency p50 {bridge.latency.p50_ms() or 0:.3f} ms", flush=True)
         return 0
     finally:
         server.stop()
