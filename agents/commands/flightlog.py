@@ -1,0 +1,58 @@
+"""``swarm-relnav flightlog FILE``: a recorded flight through the filter, GNSS outages cut in.
+
+FILE is a PX4 ULog (``.ulg``, needs the optional ``pyulog``) or the ``.npz``
+excerpt of `agents.flightlog`. Prints one line per outage (start, end,
+largest horizontal error) and a summary (RMS over outages, step rate);
+``--out DIR`` also writes ``DIR/outages.csv`` and ``DIR/summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+from agents.flightlog import load_flightlog, run_flight
+
+NAME = "flightlog"
+HELP = "run a recorded flight (PX4 ULog or .npz) through the INS/EKF with GNSS outages"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", metavar="FILE", help="PX4 ULog (.ulg) or flightlog excerpt (.npz)")
+    p.add_argument("--outage-s", type=float, default=30.0, help="outage length, s (default 30)")
+    p.add_argument("--period-s", type=float, default=120.0,
+                   help="one outage at the end of every period, s (default 120)")
+    p.add_argument("--start-s", type=float, help="filter start, log time in s "
+                   "(default: 10 s after the first GNSS fix)")
+    p.add_argument("--out", metavar="DIR", help="also write DIR/outages.csv and DIR/summary.json")
+
+
+def run(args: argparse.Namespace) -> int:
+    log = load_flightlog(args.file)
+    res = run_flight(log, t_start_s=args.start_s, outage_s=args.outage_s, period_s=args.period_s)
+    print(f"{args.file}: {log.imu_name}, IMU {log.imu_rate_hz:.0f} Hz, "
+          f"{len(log.t_gnss_s)} GNSS fixes")
+    print("outage  start_s    end_s  max_h_err_m")
+    for i, ((t0, t1), e) in enumerate(zip(res.outages_s, res.max_h_err_m, strict=True)):
+        print(f"{i:6d} {t0:8.1f} {t1:8.1f} {e:12.2f}")
+    print(f"drift (RMS over {len(res.max_h_err_m)} outages of the max horizontal error): "
+          f"{res.drift_rms_m:.2f} m; fused fixes {res.fixes_fused}, rejected "
+          f"{res.fixes_rejected}; {res.steps_per_s:,.0f} IMU steps/s")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "outages.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(("outage", "start_s", "end_s", "max_h_err_m"))
+            for i, ((t0, t1), e) in enumerate(zip(res.outages_s, res.max_h_err_m, strict=True)):
+                w.writerow((i, f"{t0:.3f}", f"{t1:.3f}", f"{e:.4f}"))
+        summary = {"file": str(args.file), "imu": log.imu_name, "outage_s": args.outage_s,
+                   "period_s": args.period_s, "outages": len(res.max_h_err_m),
+                   "drift_rms_m": res.drift_rms_m, "fused_h_err_rms_m": res.fused_h_err_rms_m,
+                   "fixes_fused": res.fixes_fused, "fixes_rejected": res.fixes_rejected,
+                   "imu_samples": res.imu_samples, "wall_s": res.wall_s,
+                   "steps_per_s": res.steps_per_s}
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return 0
