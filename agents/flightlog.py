@@ -282,6 +282,9 @@ def run_flight(log: FlightLog, t_start_s: float | None = None, outage_s: float =
                    + [log.gnss_std_v_m[i0]], vel_std_m_s=np.maximum(vel_std, _VEL_STD_MIN_M_S),
                    att_std_rad=_ATT_STD_RAD)
     outages = outage_windows(t0, float(log.t_imu_s[-1]), outage_s, period_s)
+    if not outages.size:
+        raise InputError(f"the log ends {log.t_imu_s[-1] - t0:.0f} s after the start, "
+                         f"before the first outage is over ({period_s:g} s)")
     max_err = np.zeros(len(outages))
     fused_sq, fused_n = 0.0, 0
     g = i0 + 1
