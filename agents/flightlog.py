@@ -19,9 +19,11 @@ it, and the figure of merit is the RMS of these maxima over the outages.
 The step rate is IMU samples per second of wall time over the whole run
 (propagation, fusion and the error book-keeping together).
 
-Two input forms: a PX4 ULog (``.ulg``, read with the optional ``pyulog``
+Three input forms: a PX4 ULog (``.ulg``, read with the optional ``pyulog``
 package: ``sensor_combined``, ``vehicle_gps_position`` or ``sensor_gps``,
-``vehicle_attitude``) and this module's own ``.npz`` excerpt (`save_npz`).
+``vehicle_attitude``), an ArduPilot DataFlash log (``.bin``, read with the
+optional ``pymavlink``: ``IMU``, ``GPS``, ``ATT``) and this module's own
+``.npz`` excerpt (`save_npz`).
 """
 
 from __future__ import annotations
@@ -36,10 +38,11 @@ import numpy as np
 from swarm_relnav.earth import Origin
 from swarm_relnav.errors import InputError
 from swarm_relnav.nav import ImuSpec, InsEkf
+from swarm_relnav.rotation import euler_to_quat
 
 __all__ = [
-    "FlightLog", "FlightResult", "outage_windows", "icm20602_spec", "load_flightlog",
-    "save_npz", "run_flight",
+    "FlightLog", "FlightResult", "FlightStart", "flight_start", "outage_windows",
+    "icm20602_spec", "mpu9250_spec", "load_flightlog", "save_npz", "run_flight",
 ]
 
 _DEG = math.pi / 180.0
@@ -50,6 +53,9 @@ _G0 = 9.80665
 _VEL_BASELINE_S = 2.0
 _VEL_STD_MIN_M_S = 0.3
 _ATT_STD_RAD = (1.0 * _DEG, 1.0 * _DEG, 5.0 * _DEG)
+# ArduPilot logs no GNSS accuracy before its GPA message; HDOP times a user
+# equivalent range error stands in (u-blox single-frequency receivers, open sky).
+_UERE_M = 1.5
 _NPZ_KEYS = ("t_imu_s", "w_ib_b", "f_b", "t_gnss_s", "lla_gnss", "gnss_std_h_m",
              "gnss_std_v_m", "t_att_s", "q_nb")
 
@@ -171,6 +177,32 @@ def icm20602_spec(rate_hz: float) -> ImuSpec:
     )
 
 
+def mpu9250_spec(rate_hz: float) -> ImuSpec:
+    """InvenSense MPU-9250, consumer-grade MEMS (PXF, Navio2, early Pixhawk-class boards).
+
+    Data-sheet figures (MPU-9250 product specification PS-MPU-9250A-01,
+    rev. 1.1, tables 1 and 2, as recalled; not re-read from this machine):
+    gyro rate noise spectral density 0.01 deg/s/sqrt(Hz), accelerometer
+    300 ug/sqrt(Hz). ArduPilot removes the gyro offsets it measures at boot
+    and the accelerometer offsets and scales of the user's six-position
+    calibration before it logs ``IMU``, so the turn-on terms here are the
+    residuals, assumed 0.1 deg/s and 10 mg (the sheet's +-5 deg/s and
+    +-60 mg are the uncalibrated part); in-run 0.01 deg/s and 1 mg with a
+    100 s correlation time are assumptions for this class of part.
+    """
+    return ImuSpec(
+        rate_hz=rate_hz,
+        gyro_arw_rad_sqrt_s=0.01 * _DEG,
+        accel_vrw_m_s_sqrt_s=300e-6 * _G0,
+        gyro_bias_instability_rad_s=0.01 * _DEG,
+        accel_bias_instability_m_s2=1e-3 * _G0,
+        gyro_bias_corr_time_s=100.0,
+        accel_bias_corr_time_s=100.0,
+        gyro_turn_on_bias_rad_s=0.1 * _DEG,
+        accel_turn_on_bias_m_s2=10e-3 * _G0,
+    )
+
+
 def save_npz(log: FlightLog, path: str | Path) -> None:
     """Write ``log`` as this module's ``.npz`` excerpt (the keys of `FlightLog`)."""
     np.savez_compressed(path, imu_name=np.array(log.imu_name),
@@ -229,8 +261,57 @@ def _load_ulog(path: Path) -> FlightLog:
     )
 
 
+def _load_dataflash(path: Path) -> FlightLog:
+    try:
+        from pymavlink import mavutil
+    except ImportError as exc:
+        raise InputError(f"{path}: reading an ArduPilot log needs the optional package "
+                         "pymavlink (pip install pymavlink)") from exc
+    imu, gps, att, firmware = [], [], [], "unknown firmware"
+    log = mavutil.mavlink_connection(str(path))
+    while (msg := log.recv_match(type=["IMU", "GPS", "ATT", "MSG"])) is not None:
+        d = msg.to_dict()
+        kind = d["mavpackettype"]
+        # Boot-clock stamps: TimeUS in newer logs, TimeMS before; GPS.T is the boot
+        # time (ms) at which older firmware logged the fix (GPS.TimeMS is GPS time there).
+        if kind == "MSG":
+            if "Copter" in d["Message"] or "Plane" in d["Message"] or "Rover" in d["Message"]:
+                firmware = d["Message"].strip()
+        elif kind == "IMU" and d.get("I", 0) == 0:
+            t = d["TimeUS"] * 1e-6 if "TimeUS" in d else d["TimeMS"] * 1e-3
+            imu.append((t, d["GyrX"], d["GyrY"], d["GyrZ"], d["AccX"], d["AccY"], d["AccZ"]))
+        elif kind == "GPS" and d.get("I", 0) == 0 and d["Status"] >= 3:
+            t = d["TimeUS"] * 1e-6 if "TimeUS" in d else d["T"] * 1e-3
+            gps.append((t, d["Lat"], d["Lng"], d["Alt"], d["HDop"]))
+        elif kind == "ATT":
+            t = d["TimeUS"] * 1e-6 if "TimeUS" in d else d["TimeMS"] * 1e-3
+            att.append((t, d["Roll"], d["Pitch"], d["Yaw"]))
+    if not imu or not gps or not att:
+        raise InputError(f"{path}: needs IMU, GPS (3D fix) and ATT messages, has "
+                         f"{len(imu)}, {len(gps)} and {len(att)}")
+    imu_a, gps_a, att_a = np.array(imu), np.array(gps), np.array(att)
+    keep = np.concatenate([[True], np.diff(imu_a[:, 0]) > 0])
+    keep_g = np.concatenate([[True], np.diff(gps_a[:, 0]) > 0])
+    gps_a = gps_a[keep_g]
+    std_h = np.maximum(gps_a[:, 4], 1.0) * _UERE_M
+    return FlightLog(
+        t_imu_s=imu_a[keep, 0], w_ib_b=imu_a[keep, 1:4], f_b=imu_a[keep, 4:7],
+        t_gnss_s=gps_a[:, 0], lla_gnss=gps_a[:, 1:4],
+        gnss_std_h_m=std_h, gnss_std_v_m=2.0 * std_h,
+        t_att_s=att_a[:, 0],
+        q_nb=np.array([euler_to_quat(*np.radians(a)) for a in att_a[:, 1:4]]),
+        imu_name=f"ArduPilot log, {firmware}",
+    )
+
+
 def load_flightlog(path: str | Path) -> FlightLog:
-    """A `FlightLog` from a PX4 ULog (``.ulg``) or this module's ``.npz`` excerpt."""
+    """A `FlightLog` from a PX4 ULog (``.ulg``), an ArduPilot DataFlash log (``.bin``)
+    or this module's ``.npz`` excerpt.
+
+    An ArduPilot log's heights are above mean sea level (``GPS.Alt``), not
+    ellipsoidal: a constant offset for the run. Its fixes' standard
+    deviations are HDOP times 1.5 m horizontally, twice that vertically.
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
@@ -238,7 +319,9 @@ def load_flightlog(path: str | Path) -> FlightLog:
         return _load_npz(path)
     if path.suffix.lower() == ".ulg":
         return _load_ulog(path)
-    raise InputError(f"{path}: unknown log format (expected .ulg or .npz)")
+    if path.suffix.lower() == ".bin":
+        return _load_dataflash(path)
+    raise InputError(f"{path}: unknown log format (expected .ulg, .bin or .npz)")
 
 
 def gnss_positions_n(log: FlightLog, origin: Origin) -> np.ndarray:
@@ -246,13 +329,49 @@ def gnss_positions_n(log: FlightLog, origin: Origin) -> np.ndarray:
     return np.array([origin.lla_to_n(lat * _DEG, lon * _DEG, h) for lat, lon, h in log.lla_gnss])
 
 
-def run_flight(log: FlightLog, t_start_s: float | None = None, outage_s: float = 30.0,
-               period_s: float = 120.0, imu: ImuSpec | None = None) -> FlightResult:
-    """Run the filter on ``log`` from ``t_start_s`` (default: 10 s after the first fix).
+@dataclass(frozen=True)
+class FlightStart:
+    """Where and how a run on ``log`` starts; the peer comparison starts from the same.
+
+    Attributes
+    ----------
+    origin : origin of n (NED), the first GNSS fix at or after the start.
+    p_gnss_n : (M, 3) every GNSS fix in n, m.
+    cov_gnss_n : (M, 3, 3) their covariances, m^2.
+    i0 : index of the first fix (the start fix).
+    k0 : index of the first IMU sample at or after it.
+    t0_s : that sample's time, s.
+    v0_n : (3,) start velocity, m/s, n.
+    vel_std_m_s : (3,) its standard deviation, m/s.
+    q0_nb : (4,) start attitude, b to NED.
+    outages_s : (J, 2) outage windows, s.
+    """
+
+    origin: Origin
+    p_gnss_n: np.ndarray
+    cov_gnss_n: np.ndarray
+    i0: int
+    k0: int
+    t0_s: float
+    v0_n: np.ndarray
+    vel_std_m_s: np.ndarray
+    q0_nb: np.ndarray
+    outages_s: np.ndarray
+
+    def outage_of(self, t_s: float) -> int:
+        """Index of the outage holding ``t_s``, or -1."""
+        o = np.flatnonzero((self.outages_s[:, 0] <= t_s) & (t_s < self.outages_s[:, 1]))
+        return int(o[0]) if o.size else -1
+
+
+def flight_start(log: FlightLog, t_start_s: float | None = None, outage_s: float = 30.0,
+                 period_s: float = 120.0) -> FlightStart:
+    """The start of a run at ``t_start_s`` (default: 10 s after the first fix).
 
     The origin of n is the first GNSS fix at or after the start. Velocity
     at the start is the difference of the fixes about 1 s either side, its
-    standard deviation that of two differenced fixes (floor 0.3 m/s).
+    standard deviation that of two differenced fixes (floor 0.3 m/s); the
+    attitude is the log's own estimate at the first IMU sample.
     """
     t_start = float(log.t_gnss_s[0] + 10.0 if t_start_s is None else t_start_s)
     i0 = int(np.searchsorted(log.t_gnss_s, t_start))
@@ -275,41 +394,53 @@ def run_flight(log: FlightLog, t_start_s: float | None = None, outage_s: float =
     vel_std = np.sqrt(2.0) * np.array([log.gnss_std_h_m[ia], log.gnss_std_h_m[ia],
                                        log.gnss_std_v_m[ia]]) / dt_v
     j = min(int(np.searchsorted(log.t_att_s, t0)), len(log.t_att_s) - 1)
-    q0 = log.q_nb[j] / np.linalg.norm(log.q_nb[j])
-    spec = imu or icm20602_spec(round(log.imu_rate_hz))
-    ekf = InsEkf(imu=spec, origin_lla=origin)
-    ekf.initialize(t0, p_gnss[i0], v0, q0, pos_std_m=[log.gnss_std_h_m[i0]] * 2
-                   + [log.gnss_std_v_m[i0]], vel_std_m_s=np.maximum(vel_std, _VEL_STD_MIN_M_S),
-                   att_std_rad=_ATT_STD_RAD)
     outages = outage_windows(t0, float(log.t_imu_s[-1]), outage_s, period_s)
     if not outages.size:
         raise InputError(f"the log ends {log.t_imu_s[-1] - t0:.0f} s after the start, "
                          f"before the first outage is over ({period_s:g} s)")
-    max_err = np.zeros(len(outages))
+    return FlightStart(origin=origin, p_gnss_n=p_gnss, cov_gnss_n=cov, i0=i0, k0=k0, t0_s=t0,
+                       v0_n=v0, vel_std_m_s=np.maximum(vel_std, _VEL_STD_MIN_M_S),
+                       q0_nb=log.q_nb[j] / np.linalg.norm(log.q_nb[j]), outages_s=outages)
+
+
+def run_flight(log: FlightLog, t_start_s: float | None = None, outage_s: float = 30.0,
+               period_s: float = 120.0, imu: ImuSpec | None = None) -> FlightResult:
+    """Run the filter on ``log`` from ``t_start_s`` (see `flight_start`).
+
+    ``imu`` defaults to `icm20602_spec` at the log's IMU rate.
+    """
+    st = flight_start(log, t_start_s, outage_s, period_s)
+    spec = imu or icm20602_spec(round(log.imu_rate_hz))
+    ekf = InsEkf(imu=spec, origin_lla=st.origin)
+    i0, k0, p_gnss = st.i0, st.k0, st.p_gnss_n
+    ekf.initialize(st.t0_s, p_gnss[i0], st.v0_n, st.q0_nb,
+                   pos_std_m=[log.gnss_std_h_m[i0]] * 2 + [log.gnss_std_v_m[i0]],
+                   vel_std_m_s=st.vel_std_m_s, att_std_rad=_ATT_STD_RAD)
+    max_err = np.zeros(len(st.outages_s))
     fused_sq, fused_n = 0.0, 0
     g = i0 + 1
     n_gnss = len(log.t_gnss_s)
     t_imu, w_all, f_all = log.t_imu_s, log.w_ib_b, log.f_b
     wall0 = time.perf_counter()
-    ekf.propagate(t0, w_all[k0], f_all[k0])
+    ekf.propagate(st.t0_s, w_all[k0], f_all[k0])
     for k in range(k0 + 1, len(t_imu)):
         t = float(t_imu[k])
         ekf.propagate(t, w_all[k], f_all[k])
         while g < n_gnss and log.t_gnss_s[g] <= t:
             tg = float(log.t_gnss_s[g])
             e_h = float(np.hypot(*(ekf.p_n[:2] - p_gnss[g, :2])))
-            o = np.flatnonzero((outages[:, 0] <= tg) & (tg < outages[:, 1]))
-            if o.size:
-                max_err[o[0]] = max(max_err[o[0]], e_h)
+            o = st.outage_of(tg)
+            if o >= 0:
+                max_err[o] = max(max_err[o], e_h)
             else:
                 fused_sq += e_h * e_h
                 fused_n += 1
-                ekf.fuse_position(tg, p_gnss[g], cov[g])
+                ekf.fuse_position(tg, p_gnss[g], st.cov_gnss_n[g])
             g += 1
     wall = time.perf_counter() - wall0
     n = len(t_imu) - k0
     return FlightResult(
-        outages_s=outages, max_h_err_m=max_err,
+        outages_s=st.outages_s, max_h_err_m=max_err,
         drift_rms_m=float(np.sqrt(np.mean(max_err**2))) if max_err.size else math.nan,
         fused_h_err_rms_m=math.sqrt(fused_sq / fused_n) if fused_n else math.nan,
         imu_samples=n, wall_s=wall, steps_per_s=n / wall if wall > 0 else math.inf,
