@@ -50,8 +50,10 @@ def run_pyins(log: FlightLog, imu: ImuSpec, t_start_s: float | None = None,
               outage_s: float = 30.0, period_s: float = 120.0) -> FlightResult:
     """pyins' feedback EKF on ``log`` with our start, outages and IMU figures.
 
-    ``fixes_fused`` counts the fixes handed to pyins (it reports no
-    rejections: ``fixes_rejected`` is 0).
+    ``fixes_fused`` counts the fixes handed to pyins (it has no innovation
+    gate: ``fixes_rejected`` is 0). ``fused_h_err_rms_m`` is read from pyins'
+    trajectory at the first IMU sample at or after each fused fix, which may
+    already hold that fix's correction: it is not ours' pre-fusion figure.
     """
     try:
         import pandas as pd
