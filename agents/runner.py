@@ -10,14 +10,17 @@ scenario and the seed alone, never of thread timing: the same scenario and
 seed give the same results bit for bit. Only the wall-clock fields of
 metrics.json (``wall_s``, ``realtime_factor``, ``bus.latency_*``) differ.
 
-Sessions. Agent i listens on ``tcp/127.0.0.1:PORT_i`` (a free port) and
-connects to every earlier agent's endpoint: a full mesh of peers on
-loopback, multicast scouting off. Before the first step each session
-exchanges probe samples with every other until all have arrived (links up,
-subscriptions declared). The buses batch their puts and pull their
-subscriptions (`RelnavBus` ``batch``, ``pull``): each phase's messages go out
-together, and they are decoded on this thread when the barrier collects them,
-so Zenoh's threads never wait for the GIL. The bus latency
+Sessions. The runner opens one Zenoh router session listening on
+``tcp/127.0.0.1:PORT`` (a free port) and every agent's session is a client of
+it: one link per agent, so links, transport memory and the router's work
+grow with the number of agents, not with its square (a full mesh of N peers
+holds N(N-1)/2 links). The router forwards a sample only to the clients
+whose subscriptions match it. Before the first step each session exchanges
+probe samples with every other through the router until all have arrived
+(links up, subscriptions declared). The buses batch their puts and pull
+their subscriptions (`RelnavBus` ``batch``, ``pull``): each phase's messages
+go out together, and they are decoded on this thread when the barrier
+collects them, so Zenoh's threads never wait for the GIL. The bus latency
 (``bus.latency_*``) therefore runs from a put to the barrier's collection.
 """
 
@@ -30,7 +33,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from swarm_relnav.bus import BusError, RelnavBus, zenoh_config
+import zenoh
+
+from swarm_relnav.bus import RelnavBus, zenoh_config
+from swarm_relnav.bus.config import zenoh_reason
 from swarm_relnav.errors import RelnavError
 from swarm_relnav.sim.metrics import LatencyStats, UavMetrics, UgvMetrics, build_metrics
 from swarm_relnav.sim.trace import TraceWriter
@@ -85,12 +91,13 @@ class SwarmRunner:
         # events, begin_step(t), published(key, msg), scanned(ugv, scan, pose),
         # uav_sample(uav, t, p_true_n, nees), fusions(uav).
         self.observers: list = []
+        self.router: zenoh.Session | None = None
         self.buses: list[RelnavBus] = []
         self.phase_a: list[Agent] = []
         self.phase_b: list[UavAgent] = []
         self._published: list[tuple[str, int]] = []
         self._pub_time: dict[tuple[str, int], float] = {}
-        self._match: dict[tuple[int, str], bool] = {}
+        self._match: dict[str, list[Inbox]] = {}
         self.latency = LatencyStats()
         self.barrier_misses = 0
         self.uav_metrics: dict[str, UavMetrics] = {}
@@ -104,29 +111,28 @@ class SwarmRunner:
             self.tracer = AgentTracer(self.world, self.trace)
 
     # ------------------------------------------------------------ set-up
+    def _open_router(self) -> str:
+        """Open the run's router session on a free loopback port; return its endpoint."""
+        for attempt in range(1, _PORT_ATTEMPTS + 1):
+            # A port found free can be taken before Zenoh binds it: then draw another.
+            endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+            try:
+                self.router = zenoh.open(zenoh_config(mode="router", listen=[endpoint]))
+                return endpoint
+            except zenoh.ZError as exc:
+                reason = zenoh_reason(exc)
+                if "in use" not in reason or attempt == _PORT_ATTEMPTS:
+                    raise SimError(f"cannot open the simulator's Zenoh router on {endpoint}: "
+                                   f"{reason}") from None
+                log.info("port of %s was taken before Zenoh bound it; drawing another",
+                         endpoint)
+
     def _open_buses(self, n: int) -> None:
-        ports: list[int] = []
+        endpoint = self._open_router()
         for _ in range(n):
-            # A port found free can be taken before Zenoh binds it (e.g. as the local end
-            # of an earlier session's connection): then draw another.
-            for attempt in range(_PORT_ATTEMPTS):
-                port = free_loopback_port()
-                conf = zenoh_config(mode="peer", listen=[f"tcp/127.0.0.1:{port}"],
-                                    connect=[f"tcp/127.0.0.1:{p}" for p in ports])
-                # No scouting wait in zenoh.open (by default up to 0.5 s per session): the
-                # handshake below waits until every link is up.
-                conf.insert_json5("scouting/delay", "0")
-                try:
-                    bus = RelnavBus.open(conf, self.sc.swarm, clock=time.perf_counter,
-                                         batch=True, pull=True)
-                except BusError as exc:
-                    if "in use" not in str(exc) or attempt == _PORT_ATTEMPTS - 1:
-                        raise
-                    log.info("port %d was taken before Zenoh bound it; drawing another", port)
-                    continue
-                break
-            self.buses.append(bus)
-            ports.append(port)
+            self.buses.append(RelnavBus.open(zenoh_config(mode="client", connect=[endpoint]),
+                                             self.sc.swarm, clock=time.perf_counter,
+                                             batch=True, pull=True))
 
     def _make_agents(self) -> None:
         sc, w, seed = self.sc, self.world, self.seed
@@ -188,22 +194,27 @@ class SwarmRunner:
         for o in self.observers:
             o.published(key, msg)
 
-    def _matches(self, box: Inbox, key: str) -> bool:
-        k = (id(box), key)
-        m = self._match.get(k)
-        if m is None:
-            m = self._match[k] = box.sub.matches(key)
-        return m
+    def _subscribers(self, key: str) -> list[Inbox]:
+        """The inboxes whose subscription matches ``key`` (computed once per key)."""
+        boxes = self._match.get(key)
+        if boxes is None:
+            boxes = self._match[key] = [b for a in self.agents for b in a.inboxes
+                                        if b.sub.matches(key)]
+        return boxes
 
     def _barrier(self) -> None:
         if not self._published:
             return
         expected: dict[int, set[tuple[str, int]]] = {}
-        boxes = {id(b): b for a in self.agents for b in a.inboxes}
+        boxes: dict[int, Inbox] = {}
         for key, seq in self._published:
-            for bid, box in boxes.items():
-                if self._matches(box, key):
-                    expected.setdefault(bid, set()).add((key, seq))
+            for box in self._subscribers(key):
+                bid = id(box)
+                want = expected.get(bid)
+                if want is None:
+                    want = expected[bid] = set()
+                    boxes[bid] = box
+                want.add((key, seq))
         for bid, want in expected.items():
             box = boxes[bid]
             got = box.collect(want, _BARRIER_TIMEOUT_S, time.perf_counter)
@@ -299,6 +310,9 @@ class SwarmRunner:
         for b in self.buses:
             b.close()
         self.buses = []
+        if self.router is not None:
+            self.router.close()
+            self.router = None
         if self.trace is not None:
             self.trace.close()
 

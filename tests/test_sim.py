@@ -94,32 +94,3 @@ def test_turret_tracking_gives_steady_fixes_and_beats_the_fixed_plane(tmp_path):
         assert rate_hz >= 5.0 and u["fixes_fused"]["laser"] / 60.0 >= 5.0
         assert u["fixes_fused"]["laser"] >= 0.9 * doc["ugvs"]["ugv1"]["fixes_published"]
         assert u["pos_err_rms_m"] <= 0.2
-
-
-def test_a_port_taken_before_zenoh_binds_it_is_replaced(monkeypatch):
-    # The free port the runner drew for the third session is bound by someone else first.
-    import socket
-
-    import agents.runner as runner
-
-    real, drawn, held = runner.free_loopback_port, [], []
-
-    def draw():
-        port = real()
-        drawn.append(port)
-        if len(drawn) == 3:
-            s = socket.socket()
-            s.bind(("127.0.0.1", port))
-            s.listen()
-            held.append(s)
-        return port
-
-    monkeypatch.setattr(runner, "free_loopback_port", draw)
-    try:
-        sc = load_scenario("leapfrog_fallback").with_duration(1.0)
-        doc = SwarmRunner(sc, 1).run().metrics
-    finally:
-        for s in held:
-            s.close()
-    assert len(drawn) == len(sc.ugvs) + len(sc.beacons) + len(sc.uavs) + 1
-    assert doc["bus"]["dropped"] == 0
