@@ -38,6 +38,7 @@ import zenoh
 from swarm_relnav.bus import RelnavBus, zenoh_config
 from swarm_relnav.bus.config import zenoh_reason
 from swarm_relnav.errors import RelnavError
+from swarm_relnav.radio import RADIO_KIND
 from swarm_relnav.sim.metrics import LatencyStats, UavMetrics, UgvMetrics, build_metrics
 from swarm_relnav.sim.trace import TraceWriter
 from swarm_relnav.wire import Message, RelativeFix
@@ -99,6 +100,10 @@ class SwarmRunner:
         self._pub_time: dict[tuple[str, int], float] = {}
         self._match: dict[str, list[Inbox]] = {}
         self.latency = LatencyStats()
+        # (uav id, kind) -> fixes published for it / taken from its fix inbox
+        self._fixes_published: dict[tuple[str, str], int] = {}
+        self._fixes_received: dict[tuple[str, str], int] = {}
+        self._fix_boxes: dict[int, str] = {}
         self.barrier_misses = 0
         self.uav_metrics: dict[str, UavMetrics] = {}
         self.ugv_metrics: dict[str, UgvMetrics] = {}
@@ -148,6 +153,7 @@ class SwarmRunner:
             agent = UavAgent(u, sc, w, next(buses), seed, observer=self.on_state)
             self.phase_b.append(agent)
             self.uav_metrics[u.id] = UavMetrics(agent.aiding.config.kinds, agent.aiding.mode)
+        self._fix_boxes = {id(u.fixes): u.id for u in self.phase_b}
         for a in self.agents:
             a.on_publish = self._on_publish
             for box in a.inboxes:
@@ -189,6 +195,9 @@ class SwarmRunner:
     def _on_publish(self, key: str, msg: Message) -> None:
         self._published.append((key, msg.seq))
         self._pub_time[(key, msg.seq)] = time.perf_counter()
+        if isinstance(msg, RelativeFix):
+            k = (msg.target, msg.kind)
+            self._fixes_published[k] = self._fixes_published.get(k, 0) + 1
         if self.tracer is not None:
             self.tracer.published(msg)
         for o in self.observers:
@@ -222,7 +231,11 @@ class SwarmRunner:
                 self.barrier_misses += len(got.missing)
                 log.warning("delivery barrier: %d of %d samples missing on %s",
                             len(got.missing), len(want), box.sub.keyexprs)
+            uav_id = self._fix_boxes.get(bid)
             for r in got.received:
+                if uav_id is not None and r.msg is not None and r.msg.target == uav_id:
+                    k = (uav_id, r.msg.kind)
+                    self._fixes_received[k] = self._fixes_received.get(k, 0) + 1
                 if r.msg is not None:
                     t_pub = self._pub_time.get((r.key, r.msg.seq))
                     if t_pub is not None:
@@ -298,11 +311,39 @@ class SwarmRunner:
                "latency_p50_ms": self.latency.p50_ms(), "latency_p99_ms": self.latency.p99_ms()}
         doc = build_metrics(self.sc.name, self.seed, t_reached_s, wall_s,
                             self.uav_metrics, self.ugv_metrics, bus)
+        self._add_fix_flow(doc)
         doc["setup_s"] = round(self.setup_s, 3)
         if t_reached_s < self.sc.duration_s:
             doc["partial"] = True
             doc["planned_duration_s"] = self.sc.duration_s
         return doc
+
+    def _add_fix_flow(self, doc: dict) -> None:
+        """Per UAV and kind, ``fix_flow``: the fixes due, published, received and fused.
+
+        ``due`` (radio only: the ranging rounds the UAV was a mover of the current leg)
+        counts what the radio owed it; ``published`` the fixes any agent sent for it,
+        ``received`` those its fix inbox took, ``fused`` those its filter fused. A UAV
+        that fused under 95 % of its due radio fixes is logged as a warning.
+        """
+        due = next((a.radio.due for a in self.phase_a
+                    if isinstance(a, BeaconAgent) and a.radio is not None), {})
+        for uid, m in doc["uavs"].items():
+            kinds = dict.fromkeys([*m["fixes_fused"], *(k for u, k in self._fixes_published
+                                                        if u == uid)])
+            flow = {}
+            for kind in kinds:
+                row = {"published": self._fixes_published.get((uid, kind), 0),
+                       "received": self._fixes_received.get((uid, kind), 0),
+                       "fused": m["fixes_fused"].get(kind, 0)}
+                if kind == RADIO_KIND:
+                    row = {"due": due.get(uid, 0), **row}
+                    if row["fused"] < 0.95 * row["due"]:
+                        log.warning("%s: %d of its %d due radio fixes fused (%d published, "
+                                    "%d received)", uid, row["fused"], row["due"],
+                                    row["published"], row["received"])
+                flow[kind] = row
+            m["fix_flow"] = flow
 
     def close(self) -> None:
         for a in self.agents:

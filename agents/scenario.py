@@ -20,7 +20,7 @@ import hashlib
 import math
 import os
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -36,6 +36,7 @@ from swarm_relnav.laser.crossing import CrossingConfig
 from swarm_relnav.laser.detect import DetectorConfig
 from swarm_relnav.radio import LeapfrogSchedule, MultilatConfig, RadioFault, RangingConfig
 
+from .layout import expand_groups
 from .overrides import Override, apply_overrides
 
 __all__ = [
@@ -46,7 +47,7 @@ __all__ = [
     "RESOLVED_NAME",
 ]
 
-BUILTIN = ("paper_circle", "turret_tracking", "leapfrog_fallback", "swarm_large")
+BUILTIN = ("paper_circle", "turret_tracking", "leapfrog_fallback", "swarm_large", "swarm_huge")
 RESOLVED_NAME = "scenario.resolved.toml"
 _DEG = math.pi / 180.0
 _IMU_MODELS = ("adis16488", "perfect")
@@ -303,6 +304,7 @@ def _array(data: Mapping, key: str, where: Where) -> list[Mapping]:
 def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -> Scenario:
     """Validate a scenario's TOML table (``fname`` names the file in every error)."""
     top = Where(fname)
+    data = expand_groups(data, fname)
     head = read_config(_Head, {k: v for k, v in data.items() if k not in _TABLES}, top,
                        defaults={"name": Path(fname).stem})
     o = read_config(_Origin, _table(data, "origin", top, required=True), top.sub("origin"))
@@ -338,10 +340,72 @@ def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -
         raise ConfigError(f"{rw.key('host')}: radio host {radio.host!r} is not a [[beacon]] id")
     if radio.enabled and radio.schedule is None:
         raise ConfigError(f"{rw.key('schedule')}: missing (the radio is enabled)")
+    listed = {t.get("id") for t in _array(data, "uav", top)
+              if "radio" in (_table(t, "aiding", top).get("kinds") or ())}
+    _check_radio_service(uavs, beacons, radio, listed, top)
     return Scenario(head.name, source, head.description, (o.lat_deg, o.lon_deg, o.h_m),
                     head.duration_s, head.step_s, head.seed, head.swarm, world.ground_d_m,
                     world.clutter, ugvs, uavs, beacons, radio, head.paper_comparison,
                     head.nominal_duration_s)
+
+
+def _orbit_max_range_m(path: Mapping, p_anchor_n: Sequence[float]) -> float:
+    """Largest distance (m) from an anchor at ``p_anchor_n`` (n, m) to any point of an orbit.
+
+    The orbit (`OrbitPath`, SI fields) stays within ``max(takeoff, circle)`` radius of its
+    centre horizontally and between ``ground_height_m`` and ``max(height0, height1)`` above
+    the centre's down coordinate.
+    """
+    c = path["centre_n_m"]
+    radius_m = max(path["takeoff_radius_m"], path["circle_radius_m"])
+    d_lo = c[2] - max(path["height0_m"], path["height1_m"], path["ground_height_m"])
+    d_hi = c[2] - path["ground_height_m"]
+    horizontal_m = math.hypot(c[0] - p_anchor_n[0], c[1] - p_anchor_n[1]) + radius_m
+    vertical_m = max(abs(d_lo - p_anchor_n[2]), abs(d_hi - p_anchor_n[2]))
+    return math.hypot(horizontal_m, vertical_m)
+
+
+def _check_radio_service(uavs: Sequence[UavSpec], beacons: Sequence[BeaconSpec],
+                         radio: RadioSpec, listed: set[str], top: Where) -> None:
+    """Every UAV that lists radio in its aiding is a mover the radio can serve.
+
+    A UAV whose ``[uav.aiding] kinds`` in the file (``listed``: their ids) names
+    ``radio`` must be in a ``[radio.schedule]`` group, else it would wait for fixes
+    nobody sends (a UAV left with the default kinds is not checked: it runs on what
+    comes). With one group (every mover moves in every
+    leg, the fixed anchors are all its anchors) each mover must have ``min_anchors``
+    fixed anchors within ``max_range_m`` along its whole path, or it would go
+    unserved where it flies. With several leap-frog groups the movers range to the
+    other groups' members too, whose positions over time the load does not bound.
+    The ranging model has no airtime limit: the rate is served for any number of movers.
+    """
+    rw = top.sub("radio")
+    members = set(radio.schedule.build().members) if radio.enabled else set()
+    for u in uavs:
+        if u.id in listed and u.id not in members:
+            where = "the radio is not enabled" if not radio.enabled else \
+                "[radio.schedule] groups"
+            raise ConfigError(f"{top}: uav {u.id}: its aiding lists radio but it is in no "
+                              f"radio group ({where})")
+    if not radio.enabled or len(radio.schedule.groups) != 1:
+        return
+    anchors = {b.id: b.position_n_m for b in beacons if b.id in radio.schedule.fixed_anchors}
+    need = radio.multilat.min_anchors
+    max_m = radio.ranging.max_range_m
+    unserved = []
+    for u in uavs:
+        if u.id not in radio.schedule.groups[0]:
+            continue
+        reach = sum(_orbit_max_range_m(u.path, p) <= max_m for p in anchors.values())
+        if reach < need:
+            unserved.append(f"{u.id} ({reach})")
+    if unserved:
+        shown = ", ".join(unserved[:6]) + (f" and {len(unserved) - 6} more"
+                                           if len(unserved) > 6 else "")
+        raise ConfigError(
+            f"{rw.key('schedule')}: the radio cannot serve {len(unserved)} of its movers: "
+            f"{shown} (in brackets: fixed anchors within ranging.max_range_m = {max_m:g} m "
+            f"along the whole path; multilat.min_anchors = {need} are needed)")
 
 
 def _ugv(t: Mapping, where: Where, scanner: ScannerSpec) -> UgvSpec:

@@ -74,7 +74,7 @@ def test_fallback_rows_hold_on_other_seeds(tmp_path, seed):
 def test_a_plain_zenoh_client_publishing_camera_fixes_is_fused_as_last_fallback(tmp_path):
     """No project code on the publisher's side: msgpack and zenoh only, per the README."""
     text = open(load_scenario("paper_circle").source).read()
-    text = text.replace('kinds = ["laser"]', 'kinds = ["radio", "laser", "camera"]')
+    text = text.replace('kinds = ["laser"]', 'kinds = ["laser", "camera"]')
     text = text.replace("[[ugv]]", "[[ugv_unused]]", 1)
     head, _, rest = text.partition("[[ugv_unused]]")
     rest = rest[rest.index("[[uav]]"):]

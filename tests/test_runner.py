@@ -45,3 +45,18 @@ def test_a_port_taken_before_zenoh_binds_it_is_replaced(monkeypatch):
     assert len(drawn) == 2
     assert doc["bus"]["dropped"] == 0
     assert doc["bus"]["delivered"] > 0
+
+
+def test_metrics_count_each_uavs_fixes_due_published_received_and_fused():
+    sc = load_scenario("leapfrog_fallback").with_duration(12.0)
+    doc = SwarmRunner(sc, 1).run().metrics
+    rate_hz = sc.radio.ranging.rate_hz
+    for uid, m in doc["uavs"].items():
+        radio, laser = m["fix_flow"]["radio"], m["fix_flow"]["laser"]
+        assert radio["due"] == round(12.0 * rate_hz) + 1, uid   # a round at t = 0 too
+        assert radio["fused"] == m["fixes_fused"]["radio"]
+        assert radio["fused"] <= radio["received"] == radio["published"] <= radio["due"]
+        assert radio["fused"] >= 0.95 * radio["due"]
+        assert "due" not in laser
+        assert laser["received"] == laser["published"]
+        assert laser["fused"] == m["fixes_fused"]["laser"]

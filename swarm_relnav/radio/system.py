@@ -98,6 +98,7 @@ class RadioSystem:
     reasons : dict[str, int], no-fix reasons (`NO_FIX_REASONS`, plus
         ``"no_anchor_estimate"`` for an anchor the caller gave no estimate of).
     counters : dict[str, int]: ``attempts`` (ranging rounds), ``fixes``.
+    due : dict[str, int], per mover id: the ranging rounds it was due (its fixes due).
     """
 
     def __init__(self, schedule: LeapfrogSchedule, ranging: RangingModel,
@@ -113,6 +114,7 @@ class RadioSystem:
         self._seq: dict[tuple[str, str], int] = {}
         self.reasons: dict[str, int] = dict.fromkeys(NO_FIX_REASONS + ("no_anchor_estimate",), 0)
         self.counters: dict[str, int] = {"attempts": 0, "fixes": 0}
+        self.due: dict[str, int] = {}
 
     @property
     def anchor_set(self) -> str:
@@ -181,6 +183,7 @@ class RadioSystem:
         for m in due:
             self._last_tick[m] = tick
             self.counters["attempts"] += 1
+            self.due[m] = self.due.get(m, 0) + 1
             if m not in truth_p_n:
                 raise InputError(f"RadioSystem.step: no truth position for mover {m!r}")
             if not ids:
