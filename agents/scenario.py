@@ -38,6 +38,7 @@ from swarm_relnav.radio import LeapfrogSchedule, MultilatConfig, RadioFault, Ran
 
 from .layout import expand_groups
 from .overrides import Override, apply_overrides
+from .reach import orbit_max_distance_m
 
 __all__ = [
     "BUILTIN", "Scenario", "UavSpec", "UgvSpec", "BeaconSpec", "ScannerSpec", "BoxSpec",
@@ -349,22 +350,6 @@ def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -
                     head.nominal_duration_s)
 
 
-def _orbit_max_range_m(path: Mapping, p_anchor_n: Sequence[float]) -> float:
-    """Largest distance (m) from an anchor at ``p_anchor_n`` (n, m) to any point of an orbit.
-
-    The orbit (`OrbitPath`, SI fields) stays within ``max(takeoff, circle)`` radius of its
-    centre horizontally and between ``ground_height_m`` and ``max(height0, height1)`` above
-    the centre's down coordinate.
-    """
-    c = path["centre_n_m"]
-    radius_m = max(path["takeoff_radius_m"], path["circle_radius_m"])
-    d_lo = c[2] - max(path["height0_m"], path["height1_m"], path["ground_height_m"])
-    d_hi = c[2] - path["ground_height_m"]
-    horizontal_m = math.hypot(c[0] - p_anchor_n[0], c[1] - p_anchor_n[1]) + radius_m
-    vertical_m = max(abs(d_lo - p_anchor_n[2]), abs(d_hi - p_anchor_n[2]))
-    return math.hypot(horizontal_m, vertical_m)
-
-
 def _check_radio_service(uavs: Sequence[UavSpec], beacons: Sequence[BeaconSpec],
                          radio: RadioSpec, listed: set[str], top: Where) -> None:
     """Every UAV that lists radio in its aiding is a mover the radio can serve.
@@ -396,7 +381,7 @@ def _check_radio_service(uavs: Sequence[UavSpec], beacons: Sequence[BeaconSpec],
     for u in uavs:
         if u.id not in radio.schedule.groups[0]:
             continue
-        reach = sum(_orbit_max_range_m(u.path, p) <= max_m for p in anchors.values())
+        reach = sum(orbit_max_distance_m(u.path, p) <= max_m for p in anchors.values())
         if reach < need:
             unserved.append(f"{u.id} ({reach})")
     if unserved:

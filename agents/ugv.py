@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from swarm_relnav.bus import UNNUMBERED, RelnavBus, state_subscription_key
+from swarm_relnav.bus import UNNUMBERED, RelnavBus, state_key
 from swarm_relnav.fix import ObserverPose
 from swarm_relnav.laser import (
     LaserScan,
@@ -40,6 +40,7 @@ from swarm_relnav.rotation import dcm_to_quat, quat_to_dcm, rotvec_to_dcm
 from swarm_relnav.wire import NavState, Scan
 
 from .base import Agent
+from .reach import uavs_in_view
 from .scenario import Scenario, UgvSpec, scenario_rng
 from .world import SWEEP_GRID_S, World
 
@@ -73,7 +74,10 @@ class UgvAgent(Agent):
         self.tracker = TurretTracker(TrackingConfig(
             s.slew_rad_s, SCAN_PERIOD_S, s.dither_rad, s.dither_hz), s.phi0_rad) \
             if s.turret == "track" else None
-        self.states = self.inbox(state_subscription_key(bus.swarm), expected=NavState)
+        # The NavStates of the UAVs whose planned paths can reach the scan plane (`uavs_in_view`).
+        margin_m = max(world.uav_reach_m.values()) + float(np.linalg.norm(s.lever_arm_b_m))
+        self.states = self.inbox(*(state_key(u, bus.swarm) for u in uavs_in_view(
+            spec, sc.uavs, self.geometry.range_max_m, margin_m)), expected=NavState)
         # The rover's belief of its own pose: the scenario's truth plus a drawn error, or
         # what its autopilot reports (`agents.mavlink_imu.MavlinkPose`).
         self.pose_source = pose_source
