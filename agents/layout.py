@@ -92,7 +92,7 @@ def _offsets(role: str, layout: Mapping, count: int, where: Where,
                               f"role = \"ugv\" in a [[uav]] group")
         if count > len(rovers):
             raise ConfigError(f"{where.key('type')}: {count} UAVs around {len(rovers)} "
-                              "rovers: one rover per UAV of the group")
+                              "rovers ([[ugv]]): one rover per UAV of the group")
         out = []
         for k in range(count):
             p = rovers[k].get("position_n_m")
@@ -112,17 +112,21 @@ def _members(role: str, template: Mapping, where: Where, numbers: dict[str, int]
     prefix = template.get("id")
     if not isinstance(prefix, str):
         raise ConfigError(f"{where.key('id')}: a group needs its id prefix, e.g. id = \"{role}\"")
-    base = {k: v for k, v in template.items() if k not in _GROUP_KEYS}
+    base = copy.deepcopy({k: v for k, v in template.items() if k not in _GROUP_KEYS})
     layout = template.get("layout")
     place = _place_key(role)
     offsets: list = [None] * count
     if layout is not None:
         if not isinstance(layout, Mapping):
             raise ConfigError(f"{where.key('layout')}: expected a table, got {layout!r}")
+        if role == "uav" and not isinstance(base.get("path"), Mapping):
+            raise ConfigError(f"{where.key('path')}: missing")
         p0 = _get(base, place)
-        if layout.get("type") == "grid" and not (
-                isinstance(p0, list) and len(p0) == 3 and all(_number(x) for x in p0)):
-            raise ConfigError(f"{where.key('.'.join(place))}: a grid layout needs the "
+        if role == "uav" and p0 is None:
+            p0 = [0.0, 0.0, 0.0]       # `OrbitPath`'s default centre
+            _set(base, place, p0)
+        if not (isinstance(p0, list) and len(p0) == 3 and all(_number(x) for x in p0)):
+            raise ConfigError(f"{where.key('.'.join(place))}: a layout needs the "
                               "first member's place [n, e, d] in m")
         offsets = _offsets(role, layout, count, where.sub("layout"), rovers)
     step = template.get("step", {})
@@ -131,9 +135,19 @@ def _members(role: str, template: Mapping, where: Where, numbers: dict[str, int]
     for dotted, inc in step.items():
         if not _number(inc):
             raise ConfigError(f"{where.sub('step').key(dotted)}: expected a number, got {inc!r}")
-        if not _number(_get(base, dotted.split("."))):
-            raise ConfigError(f"{where.sub('step').key(dotted)}: the group's table sets no "
-                              f"number {dotted}")
+        parts = dotted.split(".")
+        for n in range(1, len(parts)):
+            parent = _get(base, parts[:n])
+            if parent is not None and not isinstance(parent, Mapping):
+                raise ConfigError(f"{where.key('.'.join(parts[:n]))}: expected a table, got "
+                                  f"{parent!r}")
+        value = _get(base, parts)
+        if value is None:
+            raise ConfigError(f"{where.sub('step').key(dotted)}: unknown key (the group's "
+                              f"table sets no {dotted} to step)")
+        if not _number(value):
+            raise ConfigError(f"{where.key(dotted)}: expected a number (step.{dotted} steps "
+                              f"it), got {value!r}")
     first = numbers.get(prefix, 0)
     numbers[prefix] = first + count
     out = []
@@ -142,13 +156,11 @@ def _members(role: str, template: Mapping, where: Where, numbers: dict[str, int]
         m["id"] = f"{prefix}{first + k + 1}"
         off = offsets[k]
         if off is not None:
-            p = list(_get(m, place) or [0.0, 0.0, 0.0])
+            p = list(_get(m, place))
             if off[2] is None:        # "around": north and east of the rover
                 p[0], p[1] = off[0], off[1]
             else:
                 p = [p[i] + off[i] for i in range(3)]
-            if role == "uav" and "path" not in m:
-                raise ConfigError(f"{where.key('path')}: missing")
             _set(m, place, p)
         for dotted, inc in step.items():
             parts = dotted.split(".")
@@ -172,27 +184,36 @@ def _expand_patterns(entries: Any, ids: list[str], where: Where) -> Any:
     return out
 
 
-def expand_groups(data: Mapping[str, Any], fname: str) -> dict[str, Any]:
+def expand_groups(data: Mapping[str, Any], fname: str
+                  ) -> tuple[dict[str, Any], dict[str, list[Where]]]:
     """``data`` (a scenario's TOML table) with every group written out as member tables.
 
     A table without ``count`` stays as it is; so does a file without groups or id
-    patterns (the same dict content comes back).
+    patterns (the same dict content comes back). Also returns, per role, the file's
+    table of each member (``uav[1]`` for every member of the second ``[[uav]]``), which
+    errors about a member name.
     """
     top = Where(fname)
     out = dict(data)
+    origins: dict[str, list[Where]] = {}
     rovers: list[Mapping] = []
     ids: list[str] = []
     for role in _ROLES:
         arr = data.get(role)
         if not isinstance(arr, list):
+            origins[role] = [top.sub(role).item(i) for i in range(len(arr or ()))]
             continue
         numbers: dict[str, int] = {}
         expanded: list = []
+        origins[role] = []
         for i, t in enumerate(arr):
+            where = top.sub(role).item(i)
             if isinstance(t, Mapping) and "count" in t:
-                expanded.extend(_members(role, t, top.sub(role).item(i), numbers, rovers))
+                group = _members(role, t, where, numbers, rovers)
             else:
-                expanded.append(t)
+                group = [t]
+            expanded.extend(group)
+            origins[role].extend([where] * len(group))
         out[role] = expanded
         ids.extend(t["id"] for t in expanded if isinstance(t, Mapping)
                    and isinstance(t.get("id"), str))
@@ -210,4 +231,4 @@ def expand_groups(data: Mapping[str, Any], fname: str) -> dict[str, Any]:
             s["fixed_anchors"] = _expand_patterns(s["fixed_anchors"], ids,
                                                   sw.sub("fixed_anchors"))
         out["radio"] = {**radio, "schedule": s}
-    return out
+    return out, origins

@@ -305,7 +305,7 @@ def _array(data: Mapping, key: str, where: Where) -> list[Mapping]:
 def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -> Scenario:
     """Validate a scenario's TOML table (``fname`` names the file in every error)."""
     top = Where(fname)
-    data = expand_groups(data, fname)
+    data, origins = expand_groups(data, fname)
     head = read_config(_Head, {k: v for k, v in data.items() if k not in _TABLES}, top,
                        defaults={"name": Path(fname).stem})
     o = read_config(_Origin, _table(data, "origin", top, required=True), top.sub("origin"))
@@ -324,13 +324,14 @@ def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -
         return spec
 
     scanner = ScannerSpec(detector=replace(ScannerSpec().detector, ground_d_m=world.ground_d_m))
-    ugvs = tuple(unique(_ugv(t, top.sub("ugv").item(i), scanner), top.sub("ugv").item(i))
-                 for i, t in enumerate(_array(data, "ugv", top)))
-    uavs = tuple(unique(_uav(t, top.sub("uav").item(i), imu), top.sub("uav").item(i))
-                 for i, t in enumerate(_array(data, "uav", top)))
-    beacons = tuple(unique(read_config(BeaconSpec, t, top.sub("beacon").item(i)),
-                           top.sub("beacon").item(i))
-                    for i, t in enumerate(_array(data, "beacon", top)))
+
+    def members(role: str) -> list[tuple[Mapping, Where]]:
+        # A group's members are named by the file's table of the group (`expand_groups`).
+        return list(zip(_array(data, role, top), origins[role], strict=True))
+
+    ugvs = tuple(unique(_ugv(t, w, scanner), w) for t, w in members("ugv"))
+    uavs = tuple(unique(_uav(t, w, imu), w) for t, w in members("uav"))
+    beacons = tuple(unique(read_config(BeaconSpec, t, w), w) for t, w in members("beacon"))
     if not uavs:
         raise ConfigError(f"{top.key('uav')}: a scenario needs at least one [[uav]]")
 
@@ -341,8 +342,8 @@ def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -
         raise ConfigError(f"{rw.key('host')}: radio host {radio.host!r} is not a [[beacon]] id")
     if radio.enabled and radio.schedule is None:
         raise ConfigError(f"{rw.key('schedule')}: missing (the radio is enabled)")
-    listed = {t.get("id") for t in _array(data, "uav", top)
-              if "radio" in (_table(t, "aiding", top).get("kinds") or ())}
+    listed = {u.id for u, t in zip(uavs, _array(data, "uav", top), strict=True)
+              if "radio" in _table(t, "aiding", top).get("kinds", ())}
     _check_radio_service(uavs, beacons, radio, listed, top)
     return Scenario(head.name, source, head.description, (o.lat_deg, o.lon_deg, o.h_m),
                     head.duration_s, head.step_s, head.seed, head.swarm, world.ground_d_m,

@@ -78,6 +78,13 @@ def test_a_group_is_its_members_written_out(tmp_path):
     assert again == sc
 
 
+def test_an_error_in_a_member_names_the_groups_table(tmp_path):
+    text = (HEAD + ROVERS + ANCHORS + UAVS + RADIO).replace(
+        "[uav.path]", "takeoff_s = 'soon'\n[uav.path]")
+    with pytest.raises(ConfigError, match=r"groups.toml: uav\[0\].takeoff_s: expected a number"):
+        _load(tmp_path, text)
+
+
 def test_numbering_goes_on_over_groups_of_one_prefix(tmp_path):
     sc = load_scenario("swarm_huge")
     assert len(sc.uavs) == 64 and len(sc.ugvs) == 32
@@ -90,7 +97,10 @@ def test_numbering_goes_on_over_groups_of_one_prefix(tmp_path):
     (('count = 3\nposition', 'count = 0\nposition'), r"ugv\[0\].count: expected an integer >= 1"),
     (('columns = 2', 'columns = 2, rows = 1'), r"ugv\[0\].layout.rows: unknown key"),
     (('type = "grid"', 'type = "spiral"'), r"ugv\[0\].layout.type: expected \"grid\" or"),
-    (('"scanner.phi0_deg"', '"scanner.phi1_deg"'), r"step.scanner.phi1_deg: the group's table"),
+    (('"scanner.phi0_deg"', '"scanner.phi1_deg"'),
+     r"ugv\[0\].step.scanner.phi1_deg: unknown key \(the group's table sets no"),
+    (('phi0_deg = 10.0', 'phi0_deg = "ten"'),
+     r"ugv\[0\].scanner.phi0_deg: expected a number \(step.scanner.phi0_deg steps"),
     (('["uav*"]', '["drone*"]'), r"radio.schedule.groups\[0\]: 'drone\*' matches no agent id"),
 ])
 def test_bad_groups_name_file_and_key(tmp_path, change, match):
@@ -101,7 +111,8 @@ def test_bad_groups_name_file_and_key(tmp_path, change, match):
 
 def test_more_uavs_around_rovers_than_rovers_is_an_error(tmp_path):
     text = HEAD + ROVERS + ANCHORS + UAVS.replace("count = 3", "count = 4") + RADIO
-    with pytest.raises(ConfigError, match=r"uav\[0\].layout.type: 4 UAVs around 3 rovers"):
+    with pytest.raises(ConfigError,
+                       match=r"uav\[0\].layout.type: 4 UAVs around 3 rovers \(\[\[ugv\]\]\)"):
         _load(tmp_path, text)
 
 
