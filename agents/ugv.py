@@ -74,10 +74,12 @@ class UgvAgent(Agent):
         self.tracker = TurretTracker(TrackingConfig(
             s.slew_rad_s, SCAN_PERIOD_S, s.dither_rad, s.dither_hz), s.phi0_rad) \
             if s.turret == "track" else None
-        # The NavStates of the UAVs whose planned paths can reach the scan plane (`uavs_in_view`).
+        # The UAVs whose planned paths can reach the scan plane: their NavStates, and the
+        # only UAVs a sweep can cut.
         margin_m = max(world.uav_reach_m.values()) + float(np.linalg.norm(s.lever_arm_b_m))
-        self.states = self.inbox(*(state_key(u, bus.swarm) for u in uavs_in_view(
-            spec, sc.uavs, self.geometry.range_max_m, margin_m)), expected=NavState)
+        self.in_view = uavs_in_view(spec, sc.uavs, self.geometry.range_max_m, margin_m)
+        self.states = self.inbox(*(state_key(u, bus.swarm) for u in self.in_view),
+                                 expected=NavState)
         # The rover's belief of its own pose: the scenario's truth plus a drawn error, or
         # what its autopilot reports (`agents.mavlink_imu.MavlinkPose`).
         self.pose_source = pose_source
@@ -191,11 +193,13 @@ class UgvAgent(Agent):
         return pose
 
     def _near_uavs(self, t: float, C_ns: np.ndarray, p_s_n: np.ndarray) -> list[str]:
-        """UAVs whose box can cut this sweep's plane within range (cheap, interpolated truth)."""
+        """UAVs in view whose box can cut this sweep's plane within range (cheap,
+        interpolated truth)."""
         near = []
         normal = C_ns[:, 2]
-        for uid, p in self.world.uav_p_n_fast(t).items():
-            d = p - p_s_n
+        p_n = self.world.uav_p_n_fast(t)
+        for uid in self.in_view:
+            d = p_n[uid] - p_s_n
             reach = self.world.uav_reach_m[uid]
             if abs(float(d @ normal)) < reach + 0.5 and float(d @ d) < (
                     self.geometry.range_max_m + reach) ** 2:
