@@ -45,3 +45,25 @@ def test_a_driving_rover_sees_what_its_circle_can_reach():
     driving = uavs_in_view(type(g)(**{**g.__dict__, "motion": "circle", "speed_m_s": 1.0,
                                       "circle_radius_m": 20.0}), sc.uavs, 30.0, 1.2)
     assert set(still) < set(driving)
+
+
+def test_grid_scenarios_of_every_size_load_with_every_mover_served(tmp_path):
+    from agents.benchmarks.sim import grid_scenario
+
+    for n in (1, 3, 4, 8, 13, 32):
+        path = tmp_path / f"grid{n}.toml"
+        path.write_text(grid_scenario(n, 30.0))
+        sc = load_scenario(str(path))      # the load checks the radio's range to every mover
+        assert len(sc.ugvs) == n and len(sc.uavs) == 2 * n
+        assert [set(g) for g in sc.radio.schedule.groups] == [{u.id for u in sc.uavs}]
+
+
+def test_the_physics_of_a_run_is_its_counts_times_the_unit_costs():
+    from agents.benchmarks.sim import physics_s
+
+    doc = {"sim_duration_s": 10.0,
+           "uavs": {"uav1": {"fix_flow": {"radio": {"due": 50}}}, "uav2": {"fix_flow": {}}},
+           "ugvs": {"ugv1": {"scans": 400}}}
+    costs = {"ekf_propagate": 1e-5, "scan_simulate": 2e-4, "detect": 1e-4, "radio_fix": 1e-4}
+    want = 2 * 100.0 * 10.0 * 1e-5 + 400 * 3e-4 + 50 * 1e-4
+    assert math.isclose(physics_s(doc, 100.0, costs), want)
