@@ -275,9 +275,13 @@ def load_scenario(name_or_path: str, overrides: Iterable[Override] = ()) -> Scen
     """Read and validate a scenario (see the module docstring).
 
     ``overrides`` (`agents.overrides.Override`, e.g. from ``--set``) are applied to
-    the file's table before it is validated.
+    the file's table before it is validated, with its groups written out first
+    (`expand_groups`), so a key names a group's member by its id (``uav.uav33.takeoff_s``).
     """
     data, path = read_scenario_file(name_or_path)
+    overrides = tuple(overrides)
+    if overrides:
+        data = expand_groups(data, path.name)[0]
     return scenario_from_table(apply_overrides(data, overrides), path.name, str(path))
 
 

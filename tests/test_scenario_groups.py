@@ -133,3 +133,10 @@ def test_movers_out_of_anchor_range_are_named_at_load(tmp_path):
     with pytest.raises(ConfigError, match=r"radio.schedule: the radio cannot serve 3 of its "
                                           r"movers: uav1 \(\d\), uav2 \(\d\), uav3 \(\d\)"):
         _load(tmp_path, text)
+
+
+def test_a_set_names_a_groups_member_by_its_id():
+    from agents.overrides import parse_set
+
+    sc = load_scenario("swarm_huge", [parse_set("uav.uav33.takeoff_s=12.5")])
+    assert [u.takeoff_s for u in sc.uavs[31:34]] == [10.0, 12.5, 10.0]
