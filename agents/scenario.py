@@ -20,7 +20,7 @@ import hashlib
 import math
 import os
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -36,7 +36,9 @@ from swarm_relnav.laser.crossing import CrossingConfig
 from swarm_relnav.laser.detect import DetectorConfig
 from swarm_relnav.radio import LeapfrogSchedule, MultilatConfig, RadioFault, RangingConfig
 
+from .layout import expand_groups
 from .overrides import Override, apply_overrides
+from .reach import orbit_max_distance_m
 
 __all__ = [
     "BUILTIN", "Scenario", "UavSpec", "UgvSpec", "BeaconSpec", "ScannerSpec", "BoxSpec",
@@ -46,7 +48,7 @@ __all__ = [
     "RESOLVED_NAME",
 ]
 
-BUILTIN = ("paper_circle", "turret_tracking", "leapfrog_fallback", "swarm_large")
+BUILTIN = ("paper_circle", "turret_tracking", "leapfrog_fallback", "swarm_large", "swarm_huge")
 RESOLVED_NAME = "scenario.resolved.toml"
 _DEG = math.pi / 180.0
 _IMU_MODELS = ("adis16488", "perfect")
@@ -273,9 +275,13 @@ def load_scenario(name_or_path: str, overrides: Iterable[Override] = ()) -> Scen
     """Read and validate a scenario (see the module docstring).
 
     ``overrides`` (`agents.overrides.Override`, e.g. from ``--set``) are applied to
-    the file's table before it is validated.
+    the file's table before it is validated, with its groups written out first
+    (`expand_groups`), so a key names a group's member by its id (``uav.uav33.takeoff_s``).
     """
     data, path = read_scenario_file(name_or_path)
+    overrides = tuple(overrides)
+    if overrides:
+        data = expand_groups(data, path.name)[0]
     return scenario_from_table(apply_overrides(data, overrides), path.name, str(path))
 
 
@@ -303,6 +309,7 @@ def _array(data: Mapping, key: str, where: Where) -> list[Mapping]:
 def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -> Scenario:
     """Validate a scenario's TOML table (``fname`` names the file in every error)."""
     top = Where(fname)
+    data, origins = expand_groups(data, fname)
     head = read_config(_Head, {k: v for k, v in data.items() if k not in _TABLES}, top,
                        defaults={"name": Path(fname).stem})
     o = read_config(_Origin, _table(data, "origin", top, required=True), top.sub("origin"))
@@ -321,13 +328,14 @@ def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -
         return spec
 
     scanner = ScannerSpec(detector=replace(ScannerSpec().detector, ground_d_m=world.ground_d_m))
-    ugvs = tuple(unique(_ugv(t, top.sub("ugv").item(i), scanner), top.sub("ugv").item(i))
-                 for i, t in enumerate(_array(data, "ugv", top)))
-    uavs = tuple(unique(_uav(t, top.sub("uav").item(i), imu), top.sub("uav").item(i))
-                 for i, t in enumerate(_array(data, "uav", top)))
-    beacons = tuple(unique(read_config(BeaconSpec, t, top.sub("beacon").item(i)),
-                           top.sub("beacon").item(i))
-                    for i, t in enumerate(_array(data, "beacon", top)))
+
+    def members(role: str) -> list[tuple[Mapping, Where]]:
+        # A group's members are named by the file's table of the group (`expand_groups`).
+        return list(zip(_array(data, role, top), origins[role], strict=True))
+
+    ugvs = tuple(unique(_ugv(t, w, scanner), w) for t, w in members("ugv"))
+    uavs = tuple(unique(_uav(t, w, imu), w) for t, w in members("uav"))
+    beacons = tuple(unique(read_config(BeaconSpec, t, w), w) for t, w in members("beacon"))
     if not uavs:
         raise ConfigError(f"{top.key('uav')}: a scenario needs at least one [[uav]]")
 
@@ -338,10 +346,56 @@ def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -
         raise ConfigError(f"{rw.key('host')}: radio host {radio.host!r} is not a [[beacon]] id")
     if radio.enabled and radio.schedule is None:
         raise ConfigError(f"{rw.key('schedule')}: missing (the radio is enabled)")
+    listed = {u.id for u, t in zip(uavs, _array(data, "uav", top), strict=True)
+              if "radio" in _table(t, "aiding", top).get("kinds", ())}
+    _check_radio_service(uavs, beacons, radio, listed, top)
     return Scenario(head.name, source, head.description, (o.lat_deg, o.lon_deg, o.h_m),
                     head.duration_s, head.step_s, head.seed, head.swarm, world.ground_d_m,
                     world.clutter, ugvs, uavs, beacons, radio, head.paper_comparison,
                     head.nominal_duration_s)
+
+
+def _check_radio_service(uavs: Sequence[UavSpec], beacons: Sequence[BeaconSpec],
+                         radio: RadioSpec, listed: set[str], top: Where) -> None:
+    """Every UAV that lists radio in its aiding is a mover the radio can serve.
+
+    A UAV whose ``[uav.aiding] kinds`` in the file (``listed``: their ids) names
+    ``radio`` must be in a ``[radio.schedule]`` group, else it would wait for fixes
+    nobody sends (a UAV left with the default kinds is not checked: it runs on what
+    comes). With one group (every mover moves in every
+    leg, the fixed anchors are all its anchors) each mover must have ``min_anchors``
+    fixed anchors within ``max_range_m`` along its whole path, or it would go
+    unserved where it flies. With several leap-frog groups the movers range to the
+    other groups' members too, whose positions over time the load does not bound.
+    The ranging model has no airtime limit: the rate is served for any number of movers.
+    """
+    rw = top.sub("radio")
+    members = set(radio.schedule.build().members) if radio.enabled else set()
+    for u in uavs:
+        if u.id in listed and u.id not in members:
+            where = "the radio is not enabled" if not radio.enabled else \
+                "[radio.schedule] groups"
+            raise ConfigError(f"{top}: uav {u.id}: its aiding lists radio but it is in no "
+                              f"radio group ({where})")
+    if not radio.enabled or len(radio.schedule.groups) != 1:
+        return
+    anchors = {b.id: b.position_n_m for b in beacons if b.id in radio.schedule.fixed_anchors}
+    need = radio.multilat.min_anchors
+    max_m = radio.ranging.max_range_m
+    unserved = []
+    for u in uavs:
+        if u.id not in radio.schedule.groups[0]:
+            continue
+        reach = sum(orbit_max_distance_m(u.path, p) <= max_m for p in anchors.values())
+        if reach < need:
+            unserved.append(f"{u.id} ({reach})")
+    if unserved:
+        shown = ", ".join(unserved[:6]) + (f" and {len(unserved) - 6} more"
+                                           if len(unserved) > 6 else "")
+        raise ConfigError(
+            f"{rw.key('schedule')}: the radio cannot serve {len(unserved)} of its movers: "
+            f"{shown} (in brackets: fixed anchors within ranging.max_range_m = {max_m:g} m "
+            f"along the whole path; multilat.min_anchors = {need} are needed)")
 
 
 def _ugv(t: Mapping, where: Where, scanner: ScannerSpec) -> UgvSpec:

@@ -124,6 +124,7 @@ class RadioSystem:
     counters : dict[str, int]: ``attempts`` (ranging rounds), ``fixes``.
     shared_error_n : mover id -> (t, (3,) m): the true error of its newest fix that the
         anchors' errors cause (simulation truth, for scoring the filter's bias estimate).
+    due : dict[str, int], per mover id: the ranging rounds it was due (its fixes due).
     """
 
     def __init__(self, schedule: LeapfrogSchedule, ranging: RangingModel,
@@ -143,6 +144,7 @@ class RadioSystem:
         self._seq: dict[tuple[str, str], int] = {}
         self.reasons: dict[str, int] = dict.fromkeys(NO_FIX_REASONS + ("no_anchor_estimate",), 0)
         self.counters: dict[str, int] = {"attempts": 0, "fixes": 0}
+        self.due: dict[str, int] = {}
 
     @property
     def anchor_set(self) -> str:
@@ -211,6 +213,7 @@ class RadioSystem:
         for m in due:
             self._last_tick[m] = tick
             self.counters["attempts"] += 1
+            self.due[m] = self.due.get(m, 0) + 1
             if m not in truth_p_n:
                 raise InputError(f"RadioSystem.step: no truth position for mover {m!r}")
             if not ids:
