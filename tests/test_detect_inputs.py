@@ -45,6 +45,12 @@ def test_non_unit_quaternion_state_is_rejected_and_counted():
         scan = simulate_scan(GEOM, C_ns, p_s_n, [uav], ground_d_m=0.0, t_s=0.025 * k)
         fixes += det.process(scan, POSE, [bad])
     assert det.stats.rejected_states == 3
+    # No valid UAV state explains the detection: reported as a candidate, not a fix.
+    assert fixes == [] and [c.verdict for c in det.last_candidates] == ["unassociated"]
+    det = _detector(publish_unassociated=True)
+    for k in range(3):
+        scan = simulate_scan(GEOM, C_ns, p_s_n, [uav], ground_d_m=0.0, t_s=0.025 * k)
+        fixes += det.process(scan, POSE, [bad])
     assert fixes and all(f.target == "unknown" and f.method == "centroid" for f in fixes)
 
 

@@ -186,7 +186,7 @@ def test_two_uavs_in_the_plane_are_both_associated():
     assert by_target["uav1"] >= 2 and by_target["uav2"] >= 2
 
 
-def test_ambiguous_or_unmatched_detection_goes_out_as_unknown():
+def test_ambiguous_detection_goes_out_as_unknown_an_unexplained_one_not_at_all():
     rng = np.random.default_rng(6)
     det = learned_detector([], rng)
     a = Uav("uav1", [6.0, -1.5, -3.0], [0.0, 4.0, 0.0], (0.0, 0.0, 0.3))
@@ -194,10 +194,64 @@ def test_ambiguous_or_unmatched_detection_goes_out_as_unknown():
     fixes = run_scans(det, [], [a], 0.0, 30, rng,
                       states_of=lambda t: [a.state(t, 1.0), twin.state(t, 1.0)])
     assert fixes and all(f.target == "unknown" for _, f in fixes)
-    det2 = learned_detector([], rng)
     far = Uav("uav2", [50.0, 0.0, -3.0], [0.0, 0.0, 0.0], (0, 0, 0))
-    fixes = run_scans(det2, [], [a], 0.0, 30, rng, states_of=lambda t: [far.state(t)])
+    for states_of in (lambda t: [far.state(t)], lambda t: []):
+        det2 = learned_detector([], rng)
+        assert run_scans(det2, [], [a], 0.0, 30, rng, states_of=states_of) == []
+        assert det2.stats.by_verdict["unassociated"] >= 5 and "fix" not in det2.stats.by_verdict
+    det3 = learned_detector([], rng, publish_unassociated=True)
+    fixes = run_scans(det3, [], [a], 0.0, 30, rng, states_of=lambda t: [])
     assert fixes and all(f.target == "unknown" and f.method == "centroid" for _, f in fixes)
+
+
+def test_a_drifting_uav_stays_associable_as_its_sigma_grows():
+    """Radio lost: the UAV's broadcast position is 2.5 m off, but its σ has grown to 1.5 m."""
+    rng = np.random.default_rng(9)
+    a = Uav("uav1", [6.0, -1.5, -3.0], [0.0, 4.0, 0.0], (0.0, 0.0, 0.3))
+    drifted = Uav("uav1", [6.0, -1.5, -5.5], [0.0, 4.0, 0.0], (0.0, 0.0, 0.3))
+    tight = run_scans(learned_detector([], rng), [], [a], 0.0, 30, rng,
+                      states_of=lambda t: [drifted.state(t, 0.3)])
+    loose = run_scans(learned_detector([], rng), [], [a], 0.0, 30, rng,
+                      states_of=lambda t: [drifted.state(t, 1.5)])
+    assert tight == []
+    assert loose and all(f.target == "uav1" for _, f in loose)
+
+
+def _hover_scans(det, targets_of, states_of, n_scans, rng, t0=0.0):
+    """Fixed-scene scans (UGV still): the fixes of each scan, in order."""
+    out = []
+    for k in range(n_scans):
+        t = t0 + k * PERIOD_S
+        scan = simulate_scan(GEOM, C_NS, P_S_N, targets_of(t), ground_d_m=GROUND_D_M,
+                             beam=BEAM, rng=rng, t_s=t)
+        out.append(det.process(scan, POSE, states_of(t)))
+    return out
+
+
+def test_a_static_object_is_absorbed_within_absorb_s_a_hovering_uav_never():
+    """A box put down in the plane after learning stops being a candidate after absorb_s;
+    a UAV hovering in the plane, with its NavState, keeps giving fixes for 10 s."""
+    rng = np.random.default_rng(10)
+    det = learned_detector([], rng, publish_unassociated=True)
+    crate = Cuboid([-5.0, 0.0, GROUND_D_M - 1.5], size_m=[0.5, 0.5, 0.5])   # on a 1.25 m shelf
+    hover = Uav("uav1", [6.0, 0.1, -3.0], [0.0, 0.0, 0.0], (0.02, -0.03, 0.4))
+    per_scan = _hover_scans(det, lambda t: [crate, hover.box(t)],
+                            lambda t: [hover.state(t, 0.3)], 400, rng)
+    crate_fixes = [k for k, fs in enumerate(per_scan) for f in fs if f.target == "unknown"]
+    uav_fixes = [k for k, fs in enumerate(per_scan) for f in fs if f.target == "uav1"]
+    absorb_scans = round(det.config.absorb_s / PERIOD_S)
+    assert crate_fixes and max(crate_fixes) <= absorb_scans + 1
+    assert len(uav_fixes) >= 0.95 * 400 and max(uav_fixes) == 399
+    assert [c.verdict for c in det.last_candidates] == ["fix"]      # the crate is background
+
+
+def test_a_uav_hovering_in_the_plane_from_the_start_is_never_learnt():
+    rng = np.random.default_rng(11)
+    det = LaserDetector(GEOM, DetectorConfig(ground_d_m=GROUND_D_M))
+    hover = Uav("uav1", [-7.0, 0.0, -4.0], [0.0, 0.0, 0.0], (0.0, 0.0, 1.0))
+    per_scan = _hover_scans(det, lambda t: [hover.box(t)], lambda t: [hover.state(t, 0.2)],
+                            200, rng)
+    assert all(len(fs) == 1 and fs[0].target == "uav1" for fs in per_scan[-100:])
 
 
 def test_moving_ugv_rejects_ground_and_a_known_rover():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from swarm_relnav.errors import InputError
-from swarm_relnav.laser.associate import associate
+from swarm_relnav.laser.associate import AMBIGUOUS, NO_MATCH, associate
 from swarm_relnav.laser.background import BackgroundModel
 from swarm_relnav.laser.confirm import Confirmer
 from swarm_relnav.laser.segment import min_rays, segment
@@ -67,11 +67,20 @@ def test_association_gate_assignment_and_ambiguity():
     assert associate(dets, cov, uavs, ucov, 11.34, 4.0) == [1, 0]
     # d² = 0.6² / 0.05 = 7.2 < 11.34 would pass; 0.9² / 0.05 = 16.2 is gated out.
     assert associate(dets[:1], cov[:1], np.array([[0.6, 0, 0]]), ucov[:1], 11.34, 4.0) == [0]
-    assert associate(dets[:1], cov[:1], np.array([[0.9, 0, 0]]), ucov[:1], 11.34, 4.0) == [-1]
-    # Two UAVs almost equally close: ambiguous, unknown.
+    assert associate(dets[:1], cov[:1], np.array([[0.9, 0, 0]]), ucov[:1], 11.34,
+                     4.0) == [NO_MATCH]
+    # Two UAVs almost equally close: ambiguous (a fix to "unknown").
     twins = np.array([[0.1, 0, 0], [-0.12, 0, 0]])
-    assert associate(dets[:1], cov[:1], twins, ucov[:2], 11.34, 4.0) == [-1]
-    assert associate(dets, cov, np.empty((0, 3)), np.empty((0, 3, 3)), 11.34, 4.0) == [-1, -1]
+    assert associate(dets[:1], cov[:1], twins, ucov[:2], 11.34, 4.0) == [AMBIGUOUS]
+    # Two detections almost equally close to one UAV: neither is explained.
+    pair = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    assert associate(pair, cov, uavs[1:2], ucov[:1], 11.34, 4.0) == [NO_MATCH, NO_MATCH]
+    assert associate(dets, cov, np.empty((0, 3)), np.empty((0, 3, 3)), 11.34,
+                     4.0) == [NO_MATCH, NO_MATCH]
+    # The gate grows with the UAV's σ: 3 m off is out at σ 0.2 m, in at σ 2 m (drift).
+    off = np.array([[3.0, 0.0, 0.0]])
+    assert associate(dets[:1], cov[:1], off, ucov[:1], 11.34, 4.0) == [NO_MATCH]
+    assert associate(dets[:1], cov[:1], off, np.array([4.0 * I3]), 11.34, 4.0) == [0]
 
 
 def test_background_learns_rejects_and_follows_changes():
@@ -93,9 +102,45 @@ def test_background_learns_rejects_and_follows_changes():
     for _ in range(5):
         bg.foreground(np.where(np.arange(12) < 4, 4.05, static), 2 * np.pi / 8, k_sigma)
     np.testing.assert_array_equal(np.flatnonzero(bg.foreground(now, 0.0, k_sigma)), [5])
-    # The rock at rays 8..11 went away: after learn_scans farther readings it is re-seeded.
-    gone = np.where(np.arange(12) >= 8, 25.0, static)
-    for _ in range(5):
-        bg.foreground(gone, 0.0, k_sigma)
-    assert not bg.foreground(gone, 0.0, k_sigma).any()
     assert bg.bin_of(-0.1) == 7 and bg.bin_of(2 * np.pi + 0.1) == 0
+
+
+def test_background_absorbs_a_still_object_after_absorb_s_unless_protected():
+    bg = BackgroundModel(n_rays=12, n_bins=1, learn_scans=2, alpha=0.0, margin_m=0.1,
+                         absorb_s=2.0)
+    wall = np.full(12, 8.0)
+    k_sigma = np.full(12, 0.05)
+    for t in (0.0, 0.025):
+        assert bg.foreground(wall, 0.0, k_sigma, t_s=t) is None
+    chair = np.where(np.arange(12) < 4, 3.0, wall)                 # put down at t = 1 s
+    guard = np.arange(12) >= 8                                     # a UAV hovers at rays 8..11
+    now = np.where(guard, 5.0, chair)
+    seen = {}
+    for k in range(200):                                           # 5 s at 40 Hz
+        t = 1.0 + 0.025 * k
+        jitter = 0.02 * np.sin(k)                                  # it sways, within the margin
+        seen[round(t, 3)] = bg.foreground(now + jitter, 0.0, k_sigma, t_s=t, protect=guard)
+    assert seen[2.975][:4].all()                                   # 1.975 s still: foreground
+    assert not seen[3.0][:4].any() and not seen[5.975][:4].any()   # 2 s: background
+    assert all(fg[8:].all() for fg in seen.values())               # the UAV never absorbed
+    assert not any(fg[4:8].any() for fg in seen.values())          # the wall stays background
+    # The chair is taken away: 2 s later the wall is the background again.
+    for k in range(100):
+        fg = bg.foreground(wall, 0.0, k_sigma, t_s=6.0 + 0.025 * k)
+    probe = np.where(np.arange(12) < 4, 5.0, wall)                 # someone at 5 m
+    assert bg.foreground(probe, 0.0, k_sigma, t_s=8.6)[:4].all()
+    assert not fg.any()
+
+
+def test_background_never_learns_a_protected_ray_while_learning():
+    bg = BackgroundModel(n_rays=6, n_bins=1, learn_scans=3, margin_m=0.1)
+    scan = np.array([4.0, 4.0, 2.0, 2.0, 4.0, 4.0])                # UAV at rays 2, 3
+    guard = np.array([False, False, True, True, False, False])
+    for k in range(3):
+        bg.foreground(scan, 0.0, np.full(6, 0.05), t_s=0.025 * k, protect=guard)
+    np.testing.assert_array_equal(bg.foreground(scan, 0.0, np.full(6, 0.05), t_s=0.1,
+                                                protect=guard), guard)
+    with pytest.raises(InputError, match="protect"):
+        bg.foreground(scan, 0.0, np.full(6, 0.05), protect=guard[:5])
+    with pytest.raises(InputError, match="absorb_s"):
+        BackgroundModel(6, absorb_s=0.0)

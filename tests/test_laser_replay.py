@@ -93,19 +93,65 @@ def _simulated_capture(n_learn=22, n_cross=8) -> bytes:
     return b"".join(out)
 
 
-def test_replay_detects_a_uav_in_a_recording(tmp_path, capsys):
+def test_replay_reports_a_uav_as_candidates_and_fixes_it_only_when_asked(tmp_path, capsys):
     capture = tmp_path / "uav.scip"
     capture.write_bytes(_simulated_capture())
-    assert main(["replay", str(capture), "--out", str(tmp_path / "out")]) == 0
-    with open(tmp_path / "out" / "detections.csv", encoding="utf-8") as fh:
-        dets = list(csv.DictReader(fh))
-    assert len(dets) >= 2
-    for d in dets:
+    assert main(["replay", str(capture), "--out", str(tmp_path / "plain")]) == 0
+    out = capsys.readouterr().out
+    assert "30 scans from" in out and "unassociated 2], 0 fixes" in out
+    assert _rows(tmp_path / "plain" / "fixes.csv") == []
+    assert main(["replay", str(capture), "--publish-unassociated",
+                 "--out", str(tmp_path / "out")]) == 0
+    assert "2 fixes (0.067 per scan)" in capsys.readouterr().out
+    fixes = _rows(tmp_path / "out" / "fixes.csv")
+    assert len(fixes) == 2
+    for d in fixes:
         assert float(d["range_m"]) == pytest.approx(np.hypot(6.0, 1.0), abs=0.4)
         assert float(d["bearing_deg"]) == pytest.approx(np.degrees(np.arctan2(-1, 6)), abs=3)
-        assert 0.3 <= float(d["size_m"]) <= 0.9
         assert d["target"] == "unknown" and d["method"] == "centroid"
-    assert "detections" in capsys.readouterr().out
+    cands = _rows(tmp_path / "out" / "candidates.csv")
+    assert [c["verdict"] for c in cands] == ["unconfirmed", "fix", "fix"]
+    assert [c["scan"] for c in cands] == ["24", "25", "26"]
+    for c in cands:
+        assert 0.3 <= float(c["size_m"]) <= 0.9 and int(c["rays"]) >= 5
+        assert float(c["range_m"]) == pytest.approx(np.hypot(6.0, 1.0), abs=0.4)
+    scans = _rows(tmp_path / "out" / "scans.csv")
+    assert [s["candidates"] for s in scans[24:27]] == ["1", "1", "1"]
+    assert sum(int(s["fixes"]) for s in scans) == 2
+
+
+def _rows(path):
+    with open(path, encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_bad_message_deep_in_a_bag_keeps_every_row_before_it(tmp_path, capsys):
+    """Message 3 of 5 has 7 ranges for 11 angles: one line naming it, rows 0..2 kept."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    T = store.types
+    with Writer(tmp_path / "bag", version=9) as w:
+        conn = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=store)
+        for k in range(5):
+            msg = T["sensor_msgs/msg/LaserScan"](
+                header=T["std_msgs/msg/Header"](
+                    stamp=T["builtin_interfaces/msg/Time"](sec=5 + k, nanosec=0),
+                    frame_id="laser"),
+                angle_min=-0.5, angle_max=0.5, angle_increment=0.1, time_increment=0.0,
+                scan_time=0.025, range_min=0.1, range_max=30.0,
+                ranges=np.full(7 if k == 3 else 11, 3.0, dtype=np.float32),
+                intensities=np.zeros(0, dtype=np.float32))
+            w.write(conn, (5 + k) * 10**9, store.serialize_cdr(msg, conn.msgtype))
+    assert main(["replay", str(tmp_path / "bag"), "--out", str(tmp_path / "out")]) == 2
+    cap = capsys.readouterr()
+    assert "message 3" in cap.err and cap.err.count("\n") == 1
+    assert "3 scans from" in cap.out
+    assert [r["scan"] for r in _rows(tmp_path / "out" / "scans.csv")] == ["0", "1", "2"]
+    assert _rows(tmp_path / "out" / "candidates.csv") == []
+
+
+def test_a_missing_file_prints_no_table_header(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "absent.bag")]) == 2
+    assert capsys.readouterr().out == ""
 
 
 def test_replay_rejects_a_change_of_ray_layout(tmp_path, capsys):

@@ -4,9 +4,12 @@ Each UAV's broadcast NavState is carried to the scan time with its velocity;
 the squared Mahalanobis distance ``d² = νᵀ (P_det + P_uav)⁻¹ ν`` of the
 detection from it is the cost; pairs outside the χ²(3) gate are forbidden;
 scipy's `linear_sum_assignment` picks the assignment of least total cost
-(Blackman & Popoli 1999, §6.4: global nearest neighbour). A detection that
-gets no UAV, or whose runner-up UAV is also in the gate and less than
-``ambiguity_chi2`` worse, goes out as ``unknown``: never to the wrong UAV.
+(Blackman & Popoli 1999, §6.4: global nearest neighbour). The gate grows
+with each UAV's covariance, so a UAV whose estimate drifts (radio lost)
+stays associable. A detection whose runner-up UAV is also in the gate and
+less than ``ambiguity_chi2`` worse is `AMBIGUOUS` (it goes out as
+``unknown``: never to the wrong UAV); one that gets no UAV, or whose UAV has
+a rival detection as close, is `NO_MATCH` (no fix without a UAV to explain it).
 """
 
 from __future__ import annotations
@@ -19,9 +22,13 @@ from scipy.optimize import linear_sum_assignment
 from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
-__all__ = ["UNKNOWN", "associate"]
+__all__ = ["AMBIGUOUS", "NO_MATCH", "UNKNOWN", "associate"]
 
 UNKNOWN = "unknown"
+NO_MATCH = -1
+"""`associate`'s index of a detection that no UAV explains."""
+AMBIGUOUS = -2
+"""`associate`'s index of a detection that two UAVs explain about equally well."""
 _FORBIDDEN = 1e12
 
 
@@ -66,10 +73,12 @@ def _mahalanobis2(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarra
 @kernel
 def _unambiguous(d2: np.ndarray, rows: np.ndarray, cols: np.ndarray, gate_chi2: float,
                  ambiguity_chi2: float) -> np.ndarray:
-    """UAV per detection from the assigned pairs ``(rows, cols)``, -1 where unknown.
+    """UAV per detection from the assigned pairs ``(rows, cols)``; -1 none, -2 ambiguous.
 
     A pair counts if it is in the gate and no rival in the gate, for this
-    detection or for this UAV, comes within ``ambiguity_chi2`` of it.
+    detection or for this UAV, comes within ``ambiguity_chi2`` of it; a rival
+    UAV makes the detection ambiguous (-2), a rival detection leaves it
+    unexplained (-1).
     """
     out = np.full(d2.shape[0], -1, dtype=np.int64)
     for i in range(rows.size):
@@ -77,19 +86,24 @@ def _unambiguous(d2: np.ndarray, rows: np.ndarray, cols: np.ndarray, gate_chi2: 
         d_kj = d2[k, j]
         if not d_kj <= gate_chi2:
             continue
-        rivals = 0
+        rival_uavs = 0
         for jj in range(d2.shape[1]):
-            rivals += jj != j and d2[k, jj] <= gate_chi2 and d2[k, jj] - d_kj < ambiguity_chi2
+            rival_uavs += (jj != j and d2[k, jj] <= gate_chi2
+                           and d2[k, jj] - d_kj < ambiguity_chi2)
+        rival_dets = 0
         for kk in range(d2.shape[0]):
-            rivals += kk != k and d2[kk, j] <= gate_chi2 and d2[kk, j] - d_kj < ambiguity_chi2
-        if rivals == 0:
+            rival_dets += (kk != k and d2[kk, j] <= gate_chi2
+                           and d2[kk, j] - d_kj < ambiguity_chi2)
+        if rival_uavs > 0:
+            out[k] = -2
+        elif rival_dets == 0:
             out[k] = j
     return out
 
 
 def associate(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarray,
               uav_cov_n: np.ndarray, gate_chi2: float, ambiguity_chi2: float) -> list[int]:
-    """Index of the UAV for each detection, or -1 for unknown.
+    """Index of the UAV for each detection, `NO_MATCH` or `AMBIGUOUS`.
 
     Parameters
     ----------
@@ -110,11 +124,11 @@ def associate(det_p_n: np.ndarray, det_cov_n: np.ndarray, uav_p_n: np.ndarray,
         raise InputError(f"associate: need (D, 3), (D, 3, 3), (U, 3), (U, 3, 3), got "
                          f"{dp.shape}, {dc.shape}, {up.shape}, {uc.shape}")
     if n_det == 0 or n_uav == 0:
-        return [-1] * n_det
+        return [NO_MATCH] * n_det
     d2 = _mahalanobis2(dp, dc, up, uc)
     best = int(np.argmin(d2))
     if not d2.flat[best] <= gate_chi2:
-        return [-1] * n_det                       # nothing in the gate
+        return [NO_MATCH] * n_det                 # nothing in the gate
     if n_det == 1 or n_uav == 1:
         # With one row (or column) the least-cost assignment is its minimum.
         rows, cols = np.array([best // n_uav]), np.array([best % n_uav])

@@ -13,10 +13,29 @@ the background of its bin and of the two neighbouring bins by more than
 ``margin(r) = max(margin_m, k σ_r)``. A UAV that sits in the plane during
 learning is absorbed until it leaves (see the re-seeding below).
 
-After learning, the background follows slow changes: a return within the
-margin pulls the stored range by ``alpha``; a cell that keeps reporting
-farther (or no return) for ``learn_scans`` scans in a row is re-seeded with
-the current value.
+After learning, the background keeps learning, on time rather than on scan
+counts so that a turning turret (which visits a bin now and then) and a
+fixed one behave alike:
+
+- a return within the margin of the stored range pulls it by ``alpha``;
+- a return in front of the background that stays within the margin of where
+  it first appeared for ``absorb_s`` (readings that break the streak for no
+  longer than ``absorb_s / 8`` are tolerated: beam noise) becomes
+  background: a parked rover, a chair put down, a person standing still
+  stop being foreground;
+- a cell that keeps reporting farther (or no return) for ``absorb_s`` is
+  re-seeded with the current value: background that leaves (a door opens, a
+  rover drives off) is forgotten in the same time;
+- rays flagged ``protect`` (returns near a UAV's broadcast position) are never
+  absorbed, not even while learning (they enter the learning buffer as no
+  return): a UAV hovering in the plane, or held in it by the turret, stays
+  foreground.
+
+The model lives in the scanner frame, per turret-angle bin and ray: it is
+valid only while the rover stands still (`swarm_relnav.laser.detect` resets
+it when the rover moves; keeping a background in n would need a map of the
+scene registered to centimetres by the rover's pose, which a single scan
+plane sweeping a moving rover's surroundings does not give).
 """
 
 from __future__ import annotations
@@ -30,6 +49,10 @@ from swarm_relnav.jit import kernel
 
 __all__ = ["BackgroundModel"]
 
+_GAP_SHARE = 0.125
+"""A streak (still object, or gone background) survives readings that break it for up to
+this share of ``absorb_s``: a short or random reading, a dropout, a leg swinging past."""
+
 
 def _median3(r: np.ndarray) -> np.ndarray:
     """Median of each ray and its two neighbours (ends padded with +inf): drops lone readings."""
@@ -41,12 +64,18 @@ def _median3(r: np.ndarray) -> np.ndarray:
 @kernel
 def _classify_and_follow(ranges_m: np.ndarray, bg_m: np.ndarray, left_m: np.ndarray,
                          right_m: np.ndarray, margin_m: float, sigma_margin_m: np.ndarray,
-                         alpha: float, farther: np.ndarray, learn_scans: int) -> np.ndarray:
-    """Foreground mask (R,) of a learned bin, and the bin's slow update (module docstring).
+                         alpha: float, t_s: float, absorb_s: float, gap_s: float,
+                         protect: np.ndarray, near_m: np.ndarray, near_t_s: np.ndarray,
+                         far_t_s: np.ndarray) -> np.ndarray:
+    """Foreground mask (R,) of a learned bin, and the bin's update (module docstring).
 
-    ``bg_m`` (this bin's background) and ``farther`` (scans in a row each ray
-    came back farther) are updated in place; ``left_m``/``right_m`` are the
+    ``bg_m`` (this bin's background) and the streaks are updated in place:
+    ``near_m`` and ``near_t_s[:, 0:2]`` (where, since when and when last each
+    ray saw a still object in front; NaN: none), ``far_t_s[:, 0:2]`` (since
+    when and when last it read farther). A streak survives readings that do
+    not continue it for up to ``gap_s``. ``left_m``/``right_m`` are the
     neighbouring bins' backgrounds. NaN ranges count as no return (+inf).
+    ``protect`` rays are never absorbed.
     """
     fg = np.empty(ranges_m.size, dtype=np.bool_)
     for i in range(ranges_m.size):
@@ -59,23 +88,41 @@ def _classify_and_follow(ranges_m: np.ndarray, bg_m: np.ndarray, left_m: np.ndar
         if abs(d) <= margin:
             bg_m[i] += alpha * d
         if d > margin:
-            farther[i] += 1
-            if farther[i] >= learn_scans:
+            if math.isnan(far_t_s[i, 0]):
+                far_t_s[i, 0] = t_s
+            far_t_s[i, 1] = t_s
+            if t_s - far_t_s[i, 0] >= absorb_s:
                 bg_m[i] = r
-                farther[i] = 0
-        else:
-            farther[i] = 0
+                far_t_s[i, 0] = math.nan
+        elif t_s - far_t_s[i, 1] > gap_s:
+            far_t_s[i, 0] = math.nan
+        if d < -margin and not protect[i] and abs(r - near_m[i]) <= margin:
+            near_t_s[i, 1] = t_s
+            if t_s - near_t_s[i, 0] >= absorb_s:
+                bg_m[i] = r
+                near_t_s[i, 0] = math.nan
+                near_m[i] = math.nan
+                fg[i] = False
+        elif d < -margin and not protect[i] and not t_s - near_t_s[i, 1] <= gap_s:
+            near_m[i] = r                                 # none, or gone: a new streak
+            near_t_s[i, 0] = t_s
+            near_t_s[i, 1] = t_s
+        elif protect[i] or t_s - near_t_s[i, 1] > gap_s:
+            near_m[i] = math.nan
+            near_t_s[i, 0] = math.nan
     return fg
 
 
 class _Bin:
-    __slots__ = ("buffer", "count", "range_m", "farther")
+    __slots__ = ("buffer", "count", "range_m", "near_m", "near_t_s", "far_t_s")
 
     def __init__(self, learn_scans: int, n_rays: int) -> None:
         self.buffer: np.ndarray | None = np.empty((learn_scans, n_rays))
         self.count = 0
         self.range_m: np.ndarray | None = None
-        self.farther = np.zeros(n_rays, dtype=np.int32)
+        self.near_m = np.full(n_rays, np.nan)
+        self.near_t_s = np.full((n_rays, 2), np.nan)
+        self.far_t_s = np.full((n_rays, 2), np.nan)
 
 
 class BackgroundModel:
@@ -92,18 +139,23 @@ class BackgroundModel:
         Slow-update gain (0..1).
     margin_m : float
         Minimum margin (m) by which a return must be in front of the background.
+    absorb_s : float
+        Time (s) after which a still object in front becomes background, and
+        background that has gone is forgotten.
     """
 
     def __init__(self, n_rays: int, n_bins: int = 72, learn_scans: int = 20,
-                 alpha: float = 0.02, margin_m: float = 0.15) -> None:
-        if n_bins < 1 or learn_scans < 1 or not 0.0 <= alpha <= 1.0 or margin_m < 0.0:
+                 alpha: float = 0.02, margin_m: float = 0.15, absorb_s: float = 2.0) -> None:
+        if (n_bins < 1 or learn_scans < 1 or not 0.0 <= alpha <= 1.0 or margin_m < 0.0
+                or not absorb_s > 0.0):
             raise InputError("BackgroundModel: need n_bins >= 1, learn_scans >= 1, "
-                             "0 <= alpha <= 1, margin_m >= 0")
+                             "0 <= alpha <= 1, margin_m >= 0, absorb_s > 0")
         self.n_rays = n_rays
         self.n_bins = n_bins
         self.learn_scans = learn_scans
         self.alpha = alpha
         self.margin_m = margin_m
+        self.absorb_s = absorb_s
         self._bins: dict[int, _Bin] = {}
 
     def reset(self) -> None:
@@ -117,25 +169,30 @@ class BackgroundModel:
         b = self._bins.get(self.bin_of(phi_s_rad))
         return b is not None and b.range_m is not None
 
-    def foreground(self, ranges_m: np.ndarray, phi_s_rad: float,
-                   sigma_margin_m: np.ndarray) -> np.ndarray | None:
+    def foreground(self, ranges_m: np.ndarray, phi_s_rad: float, sigma_margin_m: np.ndarray,
+                   t_s: float = 0.0, protect: np.ndarray | None = None) -> np.ndarray | None:
         """Mask (R,) of returns in front of the background, and learn from the scan.
 
-        ``sigma_margin_m`` (R,) is k·σ_r per ray. Returns None while the bin is
-        still learning.
+        ``sigma_margin_m`` (R,) is k·σ_r per ray; ``t_s`` the scan time (s);
+        ``protect`` (R,) bool, rays never to absorb (default none). Returns
+        None while the bin is still learning.
         """
         ranges_m = np.asarray(ranges_m, dtype=float)
         sigma_margin_m = np.asarray(sigma_margin_m, dtype=float)
-        if ranges_m.shape != (self.n_rays,) or sigma_margin_m.shape != (self.n_rays,):
-            raise InputError(f"BackgroundModel.foreground: ranges_m and sigma_margin_m must "
-                             f"have shape ({self.n_rays},), got {ranges_m.shape} and "
-                             f"{sigma_margin_m.shape}")
+        protect = (np.zeros(self.n_rays, dtype=bool) if protect is None
+                   else np.asarray(protect, dtype=bool))
+        if (ranges_m.shape != (self.n_rays,) or sigma_margin_m.shape != (self.n_rays,)
+                or protect.shape != (self.n_rays,)):
+            raise InputError(f"BackgroundModel.foreground: ranges_m, sigma_margin_m and protect "
+                             f"must have shape ({self.n_rays},), got {ranges_m.shape}, "
+                             f"{sigma_margin_m.shape} and {protect.shape}")
         key = self.bin_of(phi_s_rad)
         b = self._bins.get(key)
         if b is None:
             b = self._bins[key] = _Bin(self.learn_scans, self.n_rays)
         if b.range_m is None:
-            b.buffer[b.count] = _median3(np.where(np.isnan(ranges_m), np.inf, ranges_m))
+            free = np.where(np.isnan(ranges_m) | protect, np.inf, ranges_m)
+            b.buffer[b.count] = _median3(free)
             b.count += 1
             if b.count == self.learn_scans:
                 b.range_m = b.buffer.min(axis=0)
@@ -147,4 +204,6 @@ class BackgroundModel:
         refs = [nb.range_m if nb is not None and nb.range_m is not None else b.range_m
                 for nb in near_bins]
         return _classify_and_follow(ranges_m, b.range_m, refs[0], refs[1], self.margin_m,
-                                    sigma_margin_m, self.alpha, b.farther, self.learn_scans)
+                                    sigma_margin_m, self.alpha, float(t_s), self.absorb_s,
+                                    _GAP_SHARE * self.absorb_s, protect, b.near_m, b.near_t_s,
+                                    b.far_t_s)

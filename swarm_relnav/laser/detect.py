@@ -7,25 +7,36 @@ the UAVs' broadcast NavStates, and returns the relative fixes it confirms:
    range count as no return; a scan without returns only ages the tracks;
 2. background: while the UGV stands still, returns that belong to the
    learned static scene of the current turret-angle bin are dropped (no
-   detection while a bin is still learning); when the UGV moves the model
-   resets and the detector relies on 3.–4. alone;
+   detection while a bin is still learning); an object still for
+   ``absorb_s`` joins it, background gone for ``absorb_s`` leaves it, and
+   returns near a UAV's broadcast position are never absorbed
+   (`swarm_relnav.laser.background`); when the UGV moves the model resets
+   and the detector relies on 3.–6. alone;
 3. ground: returns within ``ground_tol_m`` of the known ground plane;
 4. known swarm members (other rovers, given as cuboids): returns inside them;
 5. segmentation (lone returns dropped, then segmented again so that a
    short reading inside a UAV does not split it) and the size tests
    (`swarm_relnav.laser.segment`);
-6. M-of-N confirmation (`swarm_relnav.laser.confirm`);
-7. association with the UAVs (`swarm_relnav.laser.associate`);
-8. centre estimate, ``model`` when the associated UAV's attitude is known,
+6. UAV likeness: the chord test against the UAV's cut by the scan plane
+   (`swarm_relnav.laser.segment.section_width_m`) and the height test (no
+   hit lower than ``min_height_m`` above the known ground);
+7. M-of-N confirmation (`swarm_relnav.laser.confirm`);
+8. association with the UAVs (`swarm_relnav.laser.associate`): a fix only
+   for a detection a UAV explains (``unknown`` when two UAVs do); without
+   one, the candidate is reported, not fixed, unless ``publish_unassociated``;
+9. centre estimate, ``model`` when the associated UAV's attitude is known,
    else ``centroid`` (`swarm_relnav.laser.centre`);
-9. frame chain and covariance (`swarm_relnav.fix`) into a `RelativeFix`.
+10. frame chain and covariance (`swarm_relnav.fix`) into a `RelativeFix`.
+
+Every group the segmenter finds is recorded in ``last_candidates`` with the
+test that rejected it, or ``fix``.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -35,17 +46,20 @@ from swarm_relnav.jit import kernel
 from swarm_relnav.rotation import quat_to_dcm
 from swarm_relnav.wire import NavState, RelativeFix
 
-from .associate import UNKNOWN, associate
+from .associate import AMBIGUOUS, UNKNOWN, associate
 from .background import BackgroundModel
 from .centre import centroid_centre, model_centre, support_half_m
 from .confirm import Confirmer
 from .geometry import ScanGeometry
 from .mount import TurretMount
 from .scan import LaserScan
-from .segment import candidate_groups
+from .segment import GROUP_TOO_FEW_RAYS, GROUP_TOO_LONG, candidate_groups, section_width_m
 from .targets import UAV_SIZE_M, Cuboid
 
-__all__ = ["DetectorConfig", "DetectorStats", "LaserDetector"]
+__all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
+
+VERDICTS = ("rays", "extent", "chord", "height", "unconfirmed", "unassociated", "fix")
+"""What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
 _QUAT_TOL = 1e-6
 _AXES = np.arange(3)
@@ -73,6 +87,11 @@ class DetectorConfig:
     member_margin_m : inflation of known members' boxes.
     background, background_bins, learn_scans, background_alpha, background_margin_m,
     background_sigma_k : the static-scene model (module `background`).
+    absorb_s : time (s) after which a still object joins the background and gone
+        background leaves it.
+    chord_min_fraction : share of the UAV's least cut width a chord must reach.
+    min_height_m : least height (m) above the known ground of a UAV's hits.
+    publish_unassociated : fix (as ``unknown``) detections no UAV explains.
     moved_m, moved_rad : drift from the background's pose that resets it.
     still_step_m, still_step_rad : largest step between scans of a UGV standing still.
     """
@@ -110,17 +129,23 @@ class DetectorConfig:
     moved_rad: float = math.radians(0.5)
     still_step_m: float = 0.005
     still_step_rad: float = math.radians(0.1)
+    absorb_s: float = 2.0
+    chord_min_fraction: float = 0.5
+    min_height_m: float = 0.5
+    publish_unassociated: bool = False
 
     def __post_init__(self) -> None:
         if self.centre not in ("model", "centroid"):
             raise InputError(f"DetectorConfig.centre must be 'model' or 'centroid', "
                              f"got {self.centre!r}")
         for name in ("sigma_near_m", "sigma_far_m", "lambda_rad", "confirm_radius_m",
-                     "gate_chi2", "min_rays_fraction"):
+                     "gate_chi2", "min_rays_fraction", "absorb_s"):
             if not getattr(self, name) > 0.0:
                 raise InputError(f"DetectorConfig.{name} must be > 0")
-        if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0):
-            raise InputError("DetectorConfig.ambiguity_chi2 and state_min_std_m must be >= 0")
+        if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0
+                and self.chord_min_fraction >= 0.0 and self.min_height_m >= 0.0):
+            raise InputError("DetectorConfig.ambiguity_chi2, state_min_std_m, "
+                             "chord_min_fraction and min_height_m must be >= 0")
         if len(self.uav_size_m) != 3 or min(self.uav_size_m) <= 0.0:
             raise InputError("DetectorConfig.uav_size_m must be 3 positive lengths")
 
@@ -139,6 +164,26 @@ class DetectorStats:
     unknown_fixes: int = 0
     rejected_states: int = 0
     by_method: dict[str, int] = field(default_factory=dict)
+    by_verdict: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One group of returns the segmenter found in a scan, and what became of it.
+
+    t_s : time of its middle ray (s).
+    range_m, bearing_rad : mean range and mean ray angle in the scan plane (s frame).
+    size_m : distance between its end points (m).
+    n_rays : its returns.
+    verdict : one of `VERDICTS`.
+    """
+
+    t_s: float
+    range_m: float
+    bearing_rad: float
+    size_m: float
+    n_rays: int
+    verdict: str
 
 
 @kernel
@@ -203,6 +248,27 @@ def _object_returns(ranges_m: np.ndarray, foreground: np.ndarray, range_lim_m: f
     return idx[:n], n_fg
 
 
+@kernel
+def _protected_rays(ranges_m: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
+                    p_s_n: np.ndarray, uav_p_n: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
+    """Rays (R,) whose return lies within ``radius_m[j]`` of UAV ``j`` at ``uav_p_n[j]`` (n)."""
+    out = np.zeros(ranges_m.size, dtype=np.bool_)
+    for i in range(ranges_m.size):
+        r = ranges_m[i]
+        if not r < math.inf:                      # NaN or inf: no return
+            continue
+        d0, d1, d2 = r * dirs_s[i, 0], r * dirs_s[i, 1], r * dirs_s[i, 2]
+        x0 = p_s_n[0] + C_ns[0, 0] * d0 + C_ns[0, 1] * d1 + C_ns[0, 2] * d2
+        x1 = p_s_n[1] + C_ns[1, 0] * d0 + C_ns[1, 1] * d1 + C_ns[1, 2] * d2
+        x2 = p_s_n[2] + C_ns[2, 0] * d0 + C_ns[2, 1] * d1 + C_ns[2, 2] * d2
+        for j in range(uav_p_n.shape[0]):
+            e0, e1, e2 = x0 - uav_p_n[j, 0], x1 - uav_p_n[j, 1], x2 - uav_p_n[j, 2]
+            if e0 * e0 + e1 * e1 + e2 * e2 <= radius_m[j] * radius_m[j]:
+                out[i] = True
+                break
+    return out
+
+
 def _both_within(moved: tuple[float, float], limits: tuple[float, float]) -> bool:
     return moved[0] <= limits[0] and moved[1] <= limits[1]
 
@@ -248,7 +314,7 @@ class LaserDetector:
         self._confirmer = Confirmer(config.confirm_m, config.confirm_n, config.confirm_radius_m)
         self._background = BackgroundModel(geometry.n_rays, config.background_bins,
                                            config.learn_scans, config.background_alpha,
-                                           config.background_margin_m)
+                                           config.background_margin_m, config.absorb_s)
         self._bg_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._half = 0.5 * np.array(config.uav_size_m)
@@ -259,8 +325,8 @@ class LaserDetector:
         self._stack_states: list[NavState] = []
         self._stack: tuple[np.ndarray, ...] = ()
         self._seq = 0
-        # Ray indices behind each fix of the latest `process` call, in its order.
-        self.last_fix_rays: list[np.ndarray] = []
+        # Every group the segmenter found in the latest `process` call, with its verdict.
+        self.last_candidates: list[Candidate] = []
         self._scan_no = 0
         self._sigma_theta = geometry.dtheta_rad / math.sqrt(12.0)
 
@@ -340,17 +406,18 @@ class LaserDetector:
             raise InputError(f"scan has {scan.geometry.n_rays} rays, the detector's geometry "
                              f"{geom.n_rays}")
         self._scan_no += 1
-        self.last_fix_rays = []
+        self.last_candidates = []
         states = self._states(uav_states)
         r = scan.ranges_m
         sigma_r = self.sigma_r_m(r)
         fg = self._all_rays
+        C_ns, p_s_n = pose.scanner_pose(self.mount)
         if cfg.background and self._stationary(pose):
-            fg = self._background.foreground(r, pose.phi_s_rad, cfg.background_sigma_k * sigma_r)
+            fg = self._background.foreground(r, pose.phi_s_rad, cfg.background_sigma_k * sigma_r,
+                                             scan.t_s, self._protect(scan, C_ns, p_s_n, states))
             if fg is None:
                 self.stats.learning_scans += 1
                 return []
-        C_ns, p_s_n = pose.scanner_pose(self.mount)
         if members:
             m_p = np.array([b.p_n for b in members])
             m_C = np.array([b.C_nb for b in members])
@@ -366,42 +433,96 @@ class LaserDetector:
         if idx.size < max(cfg.min_rays_floor, 1):
             self._confirmer.update(self._scan_no, np.empty((0, 3)))
             return []
-        cands = self._candidates(r, idx, sigma_r)
-        self.stats.candidates += len(cands)
-        cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c in cands]).reshape(-1, 3)
-        confirmed = [(rays, cen, track) for (rays, cen), (track, ok)
-                     in zip(cands, self._confirmer.update(self._scan_no, cand_p_n), strict=True)
-                     if ok]
+        cands = self._candidates(scan, idx, sigma_r, C_ns, p_s_n)
+        cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
+        confirmed = []
+        for (rays, cen, k), (track, ok) in zip(
+                cands, self._confirmer.update(self._scan_no, cand_p_n), strict=True):
+            if ok:
+                confirmed.append((rays, cen, track, k))
+            else:
+                self._set_verdict(k, "unconfirmed")
         if not confirmed:
             return []
         return self._fixes(scan, pose, C_ns, p_s_n, confirmed, states, r, sigma_r)
 
-    def _candidates(self, r: np.ndarray, idx: np.ndarray, sigma_r: np.ndarray) -> list:
-        """Groups of the returns ``idx`` that pass the size tests, with their centroid centres.
+    def _protect(self, scan: LaserScan, C_ns: np.ndarray, p_s_n: np.ndarray,
+                 states: list[NavState]) -> np.ndarray | None:
+        """Rays the background must not absorb: returns inside a UAV's association gate.
+
+        The radius about each UAV's position carried to the scan time is its
+        cuboid's half diagonal plus √gate_chi2 times its largest (floored) σ.
+        """
+        if not states:
+            return None
+        p0, v, t0, cov = self._stacked(states)
+        uav_p = p0 + v * (scan.t_s - t0)[:, None]
+        sigma = np.sqrt(cov[:, _AXES, _AXES].max(axis=1))
+        radius = 0.5 * self._diag_m + math.sqrt(self.config.gate_chi2) * sigma
+        return _protected_rays(scan.ranges_m, self.geometry.dirs_s, C_ns, p_s_n, uav_p, radius)
+
+    def _set_verdict(self, k: int, verdict: str) -> None:
+        """Record ``verdict`` for candidate ``k`` of this scan."""
+        self.last_candidates[k] = replace(self.last_candidates[k], verdict=verdict)
+        self.stats.by_verdict[verdict] = self.stats.by_verdict.get(verdict, 0) + 1
+
+    def _candidates(self, scan: LaserScan, idx: np.ndarray, sigma_r: np.ndarray,
+                    C_ns: np.ndarray, p_s_n: np.ndarray) -> list:
+        """Groups of the returns ``idx`` that pass the size and likeness tests, with their
+        centroid centres and their index in ``last_candidates``.
 
         Lone returns, segmentation, joining of split pieces and the size tests:
-        `swarm_relnav.laser.segment.candidate_groups`.
+        `swarm_relnav.laser.segment.candidate_groups`; then the chord test and,
+        with a known ground, the height test.
         """
         geom, cfg = self.geometry, self.config
-        idx, g_start, g_stop, n_segments = candidate_groups(
+        r = scan.ranges_m
+        idx, g_start, g_stop, verdicts, n_segments = candidate_groups(
             r, idx, geom.cos_sin, sigma_r, geom.dtheta_rad, cfg.lambda_rad, cfg.max_gap_rays,
             cfg.merge_gap_rays, self._diag_m + cfg.extent_margin_m, min(cfg.uav_size_m),
             cfg.min_rays_fraction, cfg.min_rays_floor)
         self.stats.segments += n_segments
         out = []
-        for a, b in zip(g_start.tolist(), g_stop.tolist(), strict=True):
+        for a, b, size_verdict in zip(g_start.tolist(), g_stop.tolist(), verdicts.tolist(),
+                                      strict=True):
             rays = idx[a:b]
-            cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
+            r_rays = r[rays]
+            mean_r = float(r_rays.mean())
+            bearing = float(geom.theta_rad[rays].mean())
+            ends = geom.cos_sin[:, rays[[0, -1]]] * r_rays[[0, -1]]
+            size = float(np.hypot(*(ends[:, 1] - ends[:, 0])))
+            verdict = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent"}.get(size_verdict)
+            if verdict is None:
+                self.stats.candidates += 1
+                need = cfg.chord_min_fraction * section_width_m(C_ns, bearing, self._half)
+                if size + 2.0 * mean_r * geom.dtheta_rad < need:
+                    verdict = "chord"
+                elif cfg.ground_d_m is not None and self._too_low(r_rays, rays, C_ns, p_s_n):
+                    verdict = "height"
+            t_mid = scan.t_s + float(geom.ray_offsets_s[rays[rays.size // 2]])
+            self.last_candidates.append(Candidate(t_mid, mean_r, bearing, size, int(rays.size),
+                                                  verdict or "fix"))
+            if verdict is not None:
+                self._set_verdict(len(self.last_candidates) - 1, verdict)
+                continue
+            cen = centroid_centre(r_rays, geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
-            out.append((rays, cen))
+            out.append((rays, cen, len(self.last_candidates) - 1))
         return out
+
+    def _too_low(self, r_rays: np.ndarray, rays: np.ndarray, C_ns: np.ndarray,
+                 p_s_n: np.ndarray) -> bool:
+        """True if a hit lies less than ``min_height_m`` above the ground (z_n down)."""
+        z_n = p_s_n[2] + (C_ns[2] @ self.geometry.dirs_s[rays].T) * r_rays
+        return bool(float(z_n.max()) > self.config.ground_d_m - self.config.min_height_m)
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
                sigma_r: np.ndarray) -> list[RelativeFix]:
         geom, cfg = self.geometry, self.config
-        times = [scan.t_s + geom.ray_offsets_s[rays[rays.size // 2]] for rays, _, _ in confirmed]
-        chain = [propagate_fix(cen.x_s, cen.cov_s, self.mount, pose) for _, cen, _ in confirmed]
+        times = [scan.t_s + geom.ray_offsets_s[rays[rays.size // 2]]
+                 for rays, _, _, _ in confirmed]
+        chain = [propagate_fix(cen.x_s, cen.cov_s, self.mount, pose) for _, cen, _, _ in confirmed]
         det_p = np.array([c.p_n for c in chain])
         det_cov = np.array([c.cov_n for c in chain])
         t_mid = sum(times) / len(times)               # all hits of one scan: within 25 ms
@@ -409,9 +530,12 @@ class LaserDetector:
         uav_p = p0 + v * (t_mid - t0)[:, None]
         match = associate(det_p, det_cov, uav_p, uav_cov, cfg.gate_chi2, cfg.ambiguity_chi2)
         fixes = []
-        self.last_fix_rays = [rays for rays, _, _ in confirmed]
-        for (rays, cen, track), t_fix, geo, j in zip(confirmed, times, chain, match,
-                                                      strict=True):
+        for (rays, cen, track, k), t_fix, geo, j in zip(confirmed, times, chain, match,
+                                                         strict=True):
+            if j < 0 and j != AMBIGUOUS and not cfg.publish_unassociated:
+                self._set_verdict(k, "unassociated")
+                continue
+            self._set_verdict(k, "fix")
             target = UNKNOWN if j < 0 else states[j].src
             if j >= 0 and cfg.centre == "model":
                 C_sb = C_ns.T @ quat_to_dcm(np.asarray(states[j].q_nb, float))

@@ -16,6 +16,16 @@ to detect the UAV"): the smallest edge ``w`` of the UAV subtends ``w / r``
 radians, so ``n_min(r) = max(floor_rays, ⌊fraction · w / (r θ_δ)⌋)``; and
 only if its end points lie no farther apart than the cuboid's diagonal
 (plus the range noise), so walls and large clutter never pass.
+
+The chord test (`section_width_m`) bounds the segment from below by the
+UAV's own shape in this plane: a level UAV (any yaw) whose centre lies in
+the scan plane at the segment's bearing is cut by the plane in a polygon
+whose width across the line of sight is ``W(ψ)``; the visible chord of a
+UAV is at least ``fraction · min_ψ W(ψ)`` (the fraction allows for cuts off
+the centre, tilt and a missed ray at either end, which costs up to one ray
+spacing each). In a horizontal plane a 0.6 × 0.6 × 0.25 m UAV cuts a
+0.6 m square, so a 7–20 cm leg cannot pass; in a vertical plane seen at
+low elevation the cut is only the UAV's 0.25 m height.
 """
 
 from __future__ import annotations
@@ -28,7 +38,21 @@ import numpy as np
 from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
-__all__ = ["Segments", "candidate_groups", "min_rays", "segment"]
+__all__ = ["GROUP_OK", "GROUP_TOO_FEW_RAYS", "GROUP_TOO_LONG", "Segments", "candidate_groups",
+           "min_rays", "section_width_m", "segment"]
+
+GROUP_OK = 0
+"""Verdict of a group that passed the size tests."""
+GROUP_TOO_FEW_RAYS = 1
+"""Verdict of a group with fewer than `min_rays` rays."""
+GROUP_TOO_LONG = 2
+"""Verdict of a group whose end points lie farther apart than the cuboid's diagonal."""
+
+
+_BOX_SIGNS = np.array([[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)
+                       for sz in (-1.0, 1.0)])
+_BOX_EDGES = np.array([(i, j) for i in range(8) for j in range(i + 1, 8)
+                       if bin(i ^ j).count("1") == 1], dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -132,8 +156,9 @@ def candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
                      sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
                      max_gap_rays: int, merge_gap_rays: int, limit_m: float,
                      smallest_edge_m: float, fraction: float,
-                     floor_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Groups of returns that may be a UAV: ``(idx, g_start, g_stop, n_segments)``.
+                     floor_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                               int]:
+    """Groups of returns and their size verdicts: ``(idx, g_start, g_stop, verdict, n_segments)``.
 
     Parameters
     ----------
@@ -151,7 +176,8 @@ def candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
     Returns
     -------
     The returns kept ``idx`` (M',), and per group ``k`` the slice
-    ``idx[g_start[k]:g_stop[k]]`` of its rays; ``n_segments`` counts the
+    ``idx[g_start[k]:g_stop[k]]`` of its rays and its ``verdict[k]``
+    (`GROUP_OK`, `GROUP_TOO_FEW_RAYS`, `GROUP_TOO_LONG`); ``n_segments`` counts the
     segments of step 2. The steps run in one compiled pass, `_candidate_groups`.
     """
     ranges_m = np.asarray(ranges_m, dtype=float)
@@ -174,7 +200,8 @@ def _candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray
                       sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
                       max_gap_rays: int, merge_gap_rays: int, limit_m: float,
                       smallest_edge_m: float, fraction: float,
-                      floor_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+                      floor_rays: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                int]:
     """`candidate_groups`. From the returns ``idx`` (foreground, in scan order):
 
     1. a return with no other within ``merge_gap_rays + 1`` rays is noise: it
@@ -187,8 +214,8 @@ def _candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray
     4. beam dropouts split one UAV into pieces: neighbours within
        ``merge_gap_rays`` whose outer end points lie within ``limit_m`` (the
        cuboid's diagonal with slack) are joined;
-    5. a group is kept if it has at least `min_rays` rays at its mean range and
-       its end points lie within ``limit_m`` plus 3 σ_r.
+    5. a group passes (verdict 0) if it has at least `min_rays` rays at its mean
+       range (else 1) and its end points lie within ``limit_m`` plus 3 σ_r (else 2).
 
     ``cos_sin`` (2, R) are the ray directions in s.
     """
@@ -210,6 +237,7 @@ def _candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray
     y = cos_sin[1, idx] * ranges_m[idx]
     g_start = np.empty(start.size, dtype=np.int64)
     g_stop = np.empty(start.size, dtype=np.int64)
+    verdict = np.empty(start.size, dtype=np.int64)
     n_groups = 0
     k = 0
     while k < start.size:
@@ -225,8 +253,63 @@ def _candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray
         mean_r = ranges_m[idx[a:b]].sum() / count
         need = _min_rays_at(mean_r, dtheta_rad, smallest_edge_m, fraction, floor_rays)
         extent = math.hypot(x[b - 1] - x[a], y[b - 1] - y[a])
-        if count >= need and extent <= limit_m + 3.0 * sigma_r_m[idx[a]]:
-            g_start[n_groups] = a
-            g_stop[n_groups] = b
-            n_groups += 1
-    return idx, g_start[:n_groups], g_stop[:n_groups], n_segments
+        g_start[n_groups] = a
+        g_stop[n_groups] = b
+        if count < need:
+            verdict[n_groups] = 1
+        elif extent > limit_m + 3.0 * sigma_r_m[idx[a]]:
+            verdict[n_groups] = 2
+        else:
+            verdict[n_groups] = 0
+        n_groups += 1
+    return idx, g_start[:n_groups], g_stop[:n_groups], verdict[:n_groups], n_segments
+
+
+@kernel
+def _section_width_min(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray, n_yaw: int,
+                       signs: np.ndarray, edges: np.ndarray) -> float:
+    """`section_width_m` (the box corners ``signs`` (8, 3), its ``edges`` (12, 2))."""
+    ex, ey = -math.sin(bearing_rad), math.cos(bearing_rad)   # across the line of sight
+    corners = np.empty((8, 3))
+    best = math.inf
+    for k in range(n_yaw):
+        psi = math.pi * k / n_yaw
+        c, s = math.cos(psi), math.sin(psi)
+        for m in range(8):
+            b0, b1, b2 = signs[m, 0] * half_m[0], signs[m, 1] * half_m[1], signs[m, 2] * half_m[2]
+            v0, v1, v2 = c * b0 - s * b1, s * b0 + c * b1, b2        # level UAV, yaw psi, in n
+            for a in range(3):                                       # into s: C_sn = C_nsᵀ
+                corners[m, a] = C_ns[0, a] * v0 + C_ns[1, a] * v1 + C_ns[2, a] * v2
+        lo, hi = math.inf, -math.inf
+        for e in range(edges.shape[0]):
+            pa, pb = corners[edges[e, 0]], corners[edges[e, 1]]
+            za, zb = pa[2], pb[2]
+            if (za <= 0.0) == (zb <= 0.0) and za != 0.0:
+                continue
+            w = 0.0 if za == zb else za / (za - zb)
+            x = pa[0] + w * (pb[0] - pa[0])
+            y = pa[1] + w * (pb[1] - pa[1])
+            d = x * ex + y * ey
+            lo = min(lo, d)
+            hi = max(hi, d)
+        if hi > lo:
+            best = min(best, hi - lo)
+    return best if best < math.inf else 0.0
+
+
+def section_width_m(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray,
+                    n_yaw: int = 12) -> float:
+    """Least width (m) across the line of sight of a level UAV's cut by the scan plane.
+
+    The UAV (half edges ``half_m`` (3,), body z down, level) is centred in the
+    plane z_s = 0; its yaw takes ``n_yaw`` values over 180°; the plane cuts it
+    along the crossings of its 12 edges, whose spread across the ray at
+    ``bearing_rad`` (from x_s towards y_s) is the width. ``C_ns`` (3, 3)
+    rotates s into n (z_n down). Module docstring: the chord test.
+    """
+    C = np.asarray(C_ns, dtype=float)
+    half = np.asarray(half_m, dtype=float)
+    if C.shape != (3, 3) or half.shape != (3,) or n_yaw < 1:
+        raise InputError("section_width_m: need C_ns (3, 3), half_m (3,) and n_yaw >= 1")
+    return float(_section_width_min(C, float(bearing_rad), half, int(n_yaw), _BOX_SIGNS,
+                                    _BOX_EDGES))
