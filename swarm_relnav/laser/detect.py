@@ -18,7 +18,9 @@ the UAVs' broadcast NavStates, and returns the relative fixes it confirms:
    short reading inside a UAV does not split it) and the size tests
    (`swarm_relnav.laser.segment`);
 6. UAV likeness: the chord test against the UAV's cut by the scan plane
-   (`swarm_relnav.laser.segment.section_width_m`) and the height test (no
+   (`swarm_relnav.laser.segment.section_width_m`), the free-standing and
+   solid tests (`swarm_relnav.laser.segment.free_standing`,
+   `swarm_relnav.laser.segment.see_through_rays`) and the height test (no
    hit lower than ``min_height_m`` above the known ground);
 7. M-of-N confirmation (`swarm_relnav.laser.confirm`);
 8. association with the UAVs (`swarm_relnav.laser.associate`): a fix only
@@ -53,12 +55,20 @@ from .confirm import Confirmer
 from .geometry import ScanGeometry
 from .mount import TurretMount
 from .scan import LaserScan
-from .segment import GROUP_TOO_FEW_RAYS, GROUP_TOO_LONG, candidate_groups, section_width_m
+from .segment import (
+    GROUP_TOO_FEW_RAYS,
+    GROUP_TOO_LONG,
+    candidate_groups,
+    free_standing,
+    section_width_m,
+    see_through_rays,
+)
 from .targets import UAV_SIZE_M, Cuboid
 
 __all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
 
-VERDICTS = ("rays", "extent", "chord", "height", "unconfirmed", "unassociated", "fix")
+VERDICTS = ("rays", "extent", "chord", "attached", "hollow", "height", "unconfirmed",
+            "unassociated", "fix")
 """What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
 _QUAT_TOL = 1e-6
@@ -90,6 +100,8 @@ class DetectorConfig:
     absorb_s : time (s) after which a still object joins the background and gone
         background leaves it.
     chord_min_fraction : share of the UAV's least cut width a chord must reach.
+    see_through_max_rays : longest run of adjacent rays inside a candidate that may
+        return from behind it (random readings); a longer run makes it hollow.
     min_height_m : least height (m) above the known ground of a UAV's hits.
     publish_unassociated : fix (as ``unknown``) detections no UAV explains.
     moved_m, moved_rad : drift from the background's pose that resets it.
@@ -131,6 +143,7 @@ class DetectorConfig:
     still_step_rad: float = math.radians(0.1)
     absorb_s: float = 2.0
     chord_min_fraction: float = 0.5
+    see_through_max_rays: int = 1
     min_height_m: float = 0.5
     publish_unassociated: bool = False
 
@@ -494,9 +507,16 @@ class LaserDetector:
             verdict = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent"}.get(size_verdict)
             if verdict is None:
                 self.stats.candidates += 1
+                tol_m = max(cfg.background_margin_m, 3.0 * float(sigma_r[rays].max()))
                 need = cfg.chord_min_fraction * section_width_m(C_ns, bearing, self._half)
                 if size + 2.0 * mean_r * geom.dtheta_rad < need:
                     verdict = "chord"
+                elif not free_standing(r, int(rays[0]), int(rays[-1]), cfg.merge_gap_rays + 1,
+                                       tol_m):
+                    verdict = "attached"
+                elif see_through_rays(r, int(rays[0]), int(rays[-1]),
+                                      float(r_rays.max()) + tol_m) > cfg.see_through_max_rays:
+                    verdict = "hollow"
                 elif cfg.ground_d_m is not None and self._too_low(r_rays, rays, C_ns, p_s_n):
                     verdict = "height"
             t_mid = scan.t_s + float(geom.ray_offsets_s[rays[rays.size // 2]])

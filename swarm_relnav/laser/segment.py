@@ -26,6 +26,18 @@ the centre, tilt and a missed ray at either end, which costs up to one ray
 spacing each). In a horizontal plane a 0.6 × 0.6 × 0.25 m UAV cuts a
 0.6 m square, so a 7–20 cm leg cannot pass; in a vertical plane seen at
 low elevation the cut is only the UAV's 0.25 m height.
+
+The free-standing test (`free_standing`): a flying UAV touches nothing, so
+beyond each end of its segment the scene is farther (what is behind it),
+nearer (what hides part of it) or absent; a return just outside an end at
+about the end's range means the surface goes on and the segment is a piece
+of something larger (a wall cut into pieces by the background mask, a
+table top, a corner, the ground under a UAV that has not lifted off).
+
+The solid test (`see_through_rays`): a UAV hides what is behind it, so no
+two adjacent rays between a segment's ends return from farther than the
+segment's farthest hit (one may: a random reading); two legs or the legs of
+a chair, joined across the gap between them, show the room through it.
 """
 
 from __future__ import annotations
@@ -39,7 +51,7 @@ from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
 __all__ = ["GROUP_OK", "GROUP_TOO_FEW_RAYS", "GROUP_TOO_LONG", "Segments", "candidate_groups",
-           "min_rays", "section_width_m", "segment"]
+           "free_standing", "min_rays", "section_width_m", "see_through_rays", "segment"]
 
 GROUP_OK = 0
 """Verdict of a group that passed the size tests."""
@@ -313,3 +325,69 @@ def section_width_m(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray,
         raise InputError("section_width_m: need C_ns (3, 3), half_m (3,) and n_yaw >= 1")
     return float(_section_width_min(C, float(bearing_rad), half, int(n_yaw), _BOX_SIGNS,
                                     _BOX_EDGES))
+
+
+@kernel
+def _free_standing(ranges_m: np.ndarray, first: int, last: int, reach_rays: int,
+                   tol_m: float) -> bool:
+    """`free_standing`."""
+    for end, step in ((first, -1), (last, 1)):
+        r_end = ranges_m[end]
+        i = end + step
+        while 0 <= i < ranges_m.size and abs(i - end) <= reach_rays:
+            r = ranges_m[i]
+            if r == r:                                   # the first return beyond the end
+                if abs(r - r_end) <= tol_m:
+                    return False
+                break
+            i += step
+    return True
+
+
+def free_standing(ranges_m: np.ndarray, first: int, last: int, reach_rays: int,
+                  tol_m: float) -> bool:
+    """True unless a return just beyond an end continues the segment (module docstring).
+
+    Parameters
+    ----------
+    ranges_m : ndarray, shape (R,)
+        The whole scan (m, NaN = no return), every ray, masked or not.
+    first, last : int
+        The segment's end rays.
+    reach_rays : int
+        How far beyond each end (rays) the first return is looked for.
+    tol_m : float
+        A return beyond an end within ``tol_m`` of the end's range continues it.
+    """
+    r = np.asarray(ranges_m, dtype=float)
+    if r.ndim != 1 or not 0 <= first <= last < r.size:
+        raise InputError("free_standing: need 1-D ranges_m and 0 <= first <= last < R")
+    return bool(_free_standing(r, int(first), int(last), int(reach_rays), float(tol_m)))
+
+
+@kernel
+def _see_through(ranges_m: np.ndarray, first: int, last: int, far_m: float) -> int:
+    """`see_through_rays`."""
+    run = 0
+    longest = 0
+    for i in range(first + 1, last):
+        if ranges_m[i] > far_m:                          # NaN (no return) compares False
+            run += 1
+            longest = max(longest, run)
+        else:
+            run = 0
+    return longest
+
+
+def see_through_rays(ranges_m: np.ndarray, first: int, last: int, far_m: float) -> int:
+    """Longest run of adjacent rays strictly between ``first`` and ``last`` whose
+    return lies beyond ``far_m`` (m).
+
+    ``ranges_m`` (R,) is the whole scan (NaN = no return, which does not count:
+    a dropout on the target itself). A lone random reading makes a run of one;
+    the room seen between two legs, several. Module docstring: the solid test.
+    """
+    r = np.asarray(ranges_m, dtype=float)
+    if r.ndim != 1 or not 0 <= first <= last < r.size:
+        raise InputError("see_through_rays: need 1-D ranges_m and 0 <= first <= last < R")
+    return int(_see_through(r, int(first), int(last), float(far_m)))
