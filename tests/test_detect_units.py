@@ -144,3 +144,44 @@ def test_background_never_learns_a_protected_ray_while_learning():
         bg.foreground(scan, 0.0, np.full(6, 0.05), protect=guard[:5])
     with pytest.raises(InputError, match="absorb_s"):
         BackgroundModel(6, absorb_s=0.0)
+
+
+def test_section_width_is_the_uav_cut_across_the_line_of_sight():
+    from swarm_relnav.fix import ObserverPose
+    from swarm_relnav.laser.mount import TurretMount
+    from swarm_relnav.laser.segment import section_width_m
+
+    half = np.array([0.3, 0.3, 0.125])
+    # Level plane: a level 0.6 m square, a (|cos δ| + |sin δ|) wide at δ off its edge; 12
+    # yaws of 15° come within δ = 7.5° of the edge at any bearing.
+    d = np.radians(7.5)
+    for bearing in (0.0, 0.3, 1.0, 2.5):
+        assert 0.6 - 1e-9 <= section_width_m(np.eye(3), bearing, half) <= 0.6 * (
+            np.cos(d) + np.sin(d)) + 1e-9
+    assert section_width_m(np.eye(3), 0.0, half) == pytest.approx(0.6, rel=1e-9)
+    # Vertical plane: seen at elevation e the 0.6 × 0.25 rectangle is 0.6 sin e + 0.25 cos e.
+    C_ns, _ = ObserverPose(np.zeros(3), np.eye(3)).scanner_pose(TurretMount())
+    for e in (0.0, 20.0, 45.0, 90.0):
+        w = 0.6 * np.sin(np.radians(e)) + 0.25 * np.cos(np.radians(e))
+        assert section_width_m(C_ns, np.radians(e), half) == pytest.approx(w, rel=1e-9)
+    with pytest.raises(InputError, match="half_m"):
+        section_width_m(np.eye(3), 0.0, half[:2])
+
+
+def test_free_standing_and_see_through():
+    from swarm_relnav.laser.segment import free_standing, see_through_rays
+
+    r = np.array([9.0, np.nan, 3.0, 3.0, 3.0, 3.0, np.nan, np.nan, 8.0])
+    assert free_standing(r, 2, 5, 3, 0.15)                      # room behind, a dropout
+    r_wall = r.copy()
+    r_wall[1] = 3.05                                            # the surface goes on
+    assert not free_standing(r_wall, 2, 5, 3, 0.15)
+    assert free_standing(r_wall, 2, 5, 0, 0.15)                 # looked no farther than the end
+    legs = np.array([3.0, 3.0, 6.0, 6.0, 6.0, 3.0, 3.0])
+    assert see_through_rays(legs, 0, 6, 3.15) == 3
+    one_random = np.array([3.0, 3.0, 25.0, 3.0, np.nan, 3.0, 3.0])
+    assert see_through_rays(one_random, 0, 6, 3.15) == 1
+    with pytest.raises(InputError, match="first <= last"):
+        see_through_rays(legs, 5, 2, 3.0)
+    with pytest.raises(InputError, match="first <= last"):
+        free_standing(legs, 0, 7, 1, 0.1)

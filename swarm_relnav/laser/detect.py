@@ -18,10 +18,11 @@ the UAVs' broadcast NavStates, and returns the relative fixes it confirms:
    short reading inside a UAV does not split it) and the size tests
    (`swarm_relnav.laser.segment`);
 6. UAV likeness: the chord test against the UAV's cut by the scan plane
-   (`swarm_relnav.laser.segment.section_width_m`), the free-standing and
-   solid tests (`swarm_relnav.laser.segment.free_standing`,
-   `swarm_relnav.laser.segment.see_through_rays`) and the height test (no
-   hit lower than ``min_height_m`` above the known ground);
+   (`swarm_relnav.laser.segment.section_width_m`), the solid test
+   (`swarm_relnav.laser.segment.see_through_rays`) and, unless a UAV's
+   state puts it there, the contact tests: free-standing
+   (`swarm_relnav.laser.segment.free_standing`) and height (no hit lower
+   than ``min_height_m`` above the known ground);
 7. M-of-N confirmation (`swarm_relnav.laser.confirm`);
 8. association with the UAVs (`swarm_relnav.laser.associate`): a fix only
    for a detection a UAV explains (``unknown`` when two UAVs do); without
@@ -67,7 +68,7 @@ from .targets import UAV_SIZE_M, Cuboid
 
 __all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
 
-VERDICTS = ("rays", "extent", "chord", "attached", "hollow", "height", "unconfirmed",
+VERDICTS = ("rays", "extent", "chord", "hollow", "attached", "height", "unconfirmed",
             "unassociated", "fix")
 """What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
@@ -282,6 +283,14 @@ def _protected_rays(ranges_m: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
     return out
 
 
+def _in_gate(p_n: np.ndarray, gates: tuple[np.ndarray, ...] | None) -> bool:
+    """True if ``p_n`` (3,) lies within a UAV's gate (`LaserDetector._gates`)."""
+    if gates is None:
+        return False
+    centres, radii = gates
+    return bool(np.any(np.sum((centres - p_n) ** 2, axis=1) <= radii**2))
+
+
 def _both_within(moved: tuple[float, float], limits: tuple[float, float]) -> bool:
     return moved[0] <= limits[0] and moved[1] <= limits[1]
 
@@ -425,9 +434,12 @@ class LaserDetector:
         sigma_r = self.sigma_r_m(r)
         fg = self._all_rays
         C_ns, p_s_n = pose.scanner_pose(self.mount)
+        gates = self._gates(scan.t_s, states)
         if cfg.background and self._stationary(pose):
+            protect = None if gates is None else _protected_rays(
+                r, geom.dirs_s, C_ns, p_s_n, *gates)
             fg = self._background.foreground(r, pose.phi_s_rad, cfg.background_sigma_k * sigma_r,
-                                             scan.t_s, self._protect(scan, C_ns, p_s_n, states))
+                                             scan.t_s, protect)
             if fg is None:
                 self.stats.learning_scans += 1
                 return []
@@ -446,7 +458,7 @@ class LaserDetector:
         if idx.size < max(cfg.min_rays_floor, 1):
             self._confirmer.update(self._scan_no, np.empty((0, 3)))
             return []
-        cands = self._candidates(scan, idx, sigma_r, C_ns, p_s_n)
+        cands = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
         cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
         confirmed = []
         for (rays, cen, k), (track, ok) in zip(
@@ -459,20 +471,19 @@ class LaserDetector:
             return []
         return self._fixes(scan, pose, C_ns, p_s_n, confirmed, states, r, sigma_r)
 
-    def _protect(self, scan: LaserScan, C_ns: np.ndarray, p_s_n: np.ndarray,
-                 states: list[NavState]) -> np.ndarray | None:
-        """Rays the background must not absorb: returns inside a UAV's association gate.
+    def _gates(self, t_s: float, states: list[NavState]) -> tuple[np.ndarray, ...] | None:
+        """Where each UAV's returns may lie at ``t_s``: centres (U, 3) in n and radii (U,) m.
 
-        The radius about each UAV's position carried to the scan time is its
-        cuboid's half diagonal plus √gate_chi2 times its largest (floored) σ.
+        The centre is the broadcast position carried to ``t_s``; the radius the
+        cuboid's half diagonal plus √gate_chi2 times the largest (floored) σ of
+        the UAV's position. None without UAV states.
         """
         if not states:
             return None
         p0, v, t0, cov = self._stacked(states)
-        uav_p = p0 + v * (scan.t_s - t0)[:, None]
         sigma = np.sqrt(cov[:, _AXES, _AXES].max(axis=1))
-        radius = 0.5 * self._diag_m + math.sqrt(self.config.gate_chi2) * sigma
-        return _protected_rays(scan.ranges_m, self.geometry.dirs_s, C_ns, p_s_n, uav_p, radius)
+        return (p0 + v * (t_s - t0)[:, None],
+                0.5 * self._diag_m + math.sqrt(self.config.gate_chi2) * sigma)
 
     def _set_verdict(self, k: int, verdict: str) -> None:
         """Record ``verdict`` for candidate ``k`` of this scan."""
@@ -480,13 +491,16 @@ class LaserDetector:
         self.stats.by_verdict[verdict] = self.stats.by_verdict.get(verdict, 0) + 1
 
     def _candidates(self, scan: LaserScan, idx: np.ndarray, sigma_r: np.ndarray,
-                    C_ns: np.ndarray, p_s_n: np.ndarray) -> list:
+                    C_ns: np.ndarray, p_s_n: np.ndarray,
+                    gates: tuple[np.ndarray, ...] | None) -> list:
         """Groups of the returns ``idx`` that pass the size and likeness tests, with their
         centroid centres and their index in ``last_candidates``.
 
         Lone returns, segmentation, joining of split pieces and the size tests:
-        `swarm_relnav.laser.segment.candidate_groups`; then the chord test and,
-        with a known ground, the height test.
+        `swarm_relnav.laser.segment.candidate_groups`; then the chord and solid
+        tests, and the contact tests (free-standing; with a known ground, the
+        height test) unless the group lies within a UAV's ``gates`` (a UAV
+        standing on the ground touches it, and its own state says so).
         """
         geom, cfg = self.geometry, self.config
         r = scan.ranges_m
@@ -509,15 +523,19 @@ class LaserDetector:
                 self.stats.candidates += 1
                 tol_m = max(cfg.background_margin_m, 3.0 * float(sigma_r[rays].max()))
                 need = cfg.chord_min_fraction * section_width_m(C_ns, bearing, self._half)
+                hits_n = p_s_n + (geom.dirs_s[rays] * r_rays[:, None]) @ C_ns.T
                 if size + 2.0 * mean_r * geom.dtheta_rad < need:
                     verdict = "chord"
-                elif not free_standing(r, int(rays[0]), int(rays[-1]), cfg.merge_gap_rays + 1,
-                                       tol_m):
-                    verdict = "attached"
                 elif see_through_rays(r, int(rays[0]), int(rays[-1]),
                                       float(r_rays.max()) + tol_m) > cfg.see_through_max_rays:
                     verdict = "hollow"
-                elif cfg.ground_d_m is not None and self._too_low(r_rays, rays, C_ns, p_s_n):
+                elif _in_gate(hits_n.mean(axis=0), gates):
+                    pass
+                elif not free_standing(r, int(rays[0]), int(rays[-1]), cfg.merge_gap_rays + 1,
+                                       tol_m):
+                    verdict = "attached"
+                elif (cfg.ground_d_m is not None
+                      and float(hits_n[:, 2].max()) > cfg.ground_d_m - cfg.min_height_m):
                     verdict = "height"
             t_mid = scan.t_s + float(geom.ray_offsets_s[rays[rays.size // 2]])
             self.last_candidates.append(Candidate(t_mid, mean_r, bearing, size, int(rays.size),
@@ -529,12 +547,6 @@ class LaserDetector:
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
             out.append((rays, cen, len(self.last_candidates) - 1))
         return out
-
-    def _too_low(self, r_rays: np.ndarray, rays: np.ndarray, C_ns: np.ndarray,
-                 p_s_n: np.ndarray) -> bool:
-        """True if a hit lies less than ``min_height_m`` above the ground (z_n down)."""
-        z_n = p_s_n[2] + (C_ns[2] @ self.geometry.dirs_s[rays].T) * r_rays
-        return bool(float(z_n.max()) > self.config.ground_d_m - self.config.min_height_m)
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
