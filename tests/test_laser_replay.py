@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,3 +160,34 @@ def test_replay_rejects_a_change_of_ray_layout(tmp_path, capsys):
     (tmp_path / "mixed.scip").write_bytes(mixed)
     assert main(["replay", str(tmp_path / "mixed.scip")]) == 2
     assert "scan 2 changes the ray layout" in capsys.readouterr().err
+
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bag, scans, max_fixes", [
+    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 197),
+    ("leg_tracker_negative_2_rear_scan.bag", 435, 2626),
+])
+def test_real_bags_without_a_uav_give_candidates_and_fixes_only_when_asked(tmp_path, capsys,
+                                                                           bag, scans,
+                                                                           max_fixes):
+    """Public bags, no UAV in view (tests/data/README.md). Without UAV states nothing is a
+    fix; with --publish-unassociated the likeness tests alone stand between a leg and a
+    fix: at most the figures of docs/laser.md ("Real scans")."""
+    assert main(["replay", str(DATA / bag), "--out", str(tmp_path / "plain")]) == 0
+    assert _rows(tmp_path / "plain" / "fixes.csv") == []
+    cands = _rows(tmp_path / "plain" / "candidates.csv")
+    assert len(_rows(tmp_path / "plain" / "scans.csv")) == scans
+    assert {c["verdict"] for c in cands} <= {"rays", "extent", "chord", "hollow", "attached",
+                                             "unconfirmed", "unassociated"}
+    assert sum(c["verdict"] == "chord" for c in cands) > 1000     # legs are too narrow
+    capsys.readouterr()
+    assert main(["replay", str(DATA / bag), "--publish-unassociated",
+                 "--out", str(tmp_path / "on")]) == 0
+    fixes = _rows(tmp_path / "on" / "fixes.csv")
+    assert len(fixes) <= max_fixes
+    assert f"{len(fixes)} fixes" in capsys.readouterr().out
+    assert [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")].count(
+        "fix") == len(fixes)

@@ -17,12 +17,12 @@ the UAVs' broadcast NavStates, and returns the relative fixes it confirms:
 5. segmentation (lone returns dropped, then segmented again so that a
    short reading inside a UAV does not split it) and the size tests
    (`swarm_relnav.laser.segment`);
-6. UAV likeness: the chord test against the UAV's cut by the scan plane
-   (`swarm_relnav.laser.segment.section_width_m`), the solid test
+6. UAV likeness: the solid test
    (`swarm_relnav.laser.segment.see_through_rays`) and, unless a UAV's
-   state puts it there, the contact tests: free-standing
-   (`swarm_relnav.laser.segment.free_standing`) and height (no hit lower
-   than ``min_height_m`` above the known ground);
+   state puts the candidate there, the chord test against the UAV's cut by
+   the scan plane (`swarm_relnav.laser.segment.section_width_m`) and the
+   contact tests: free-standing (`swarm_relnav.laser.segment.free_standing`)
+   and height (no hit lower than ``min_height_m`` above the known ground);
 7. M-of-N confirmation (`swarm_relnav.laser.confirm`);
 8. association with the UAVs (`swarm_relnav.laser.associate`): a fix only
    for a detection a UAV explains (``unknown`` when two UAVs do); without
@@ -68,7 +68,7 @@ from .targets import UAV_SIZE_M, Cuboid
 
 __all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
 
-VERDICTS = ("rays", "extent", "chord", "hollow", "attached", "height", "unconfirmed",
+VERDICTS = ("rays", "extent", "hollow", "chord", "attached", "height", "unconfirmed",
             "unassociated", "fix")
 """What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
@@ -497,10 +497,10 @@ class LaserDetector:
         centroid centres and their index in ``last_candidates``.
 
         Lone returns, segmentation, joining of split pieces and the size tests:
-        `swarm_relnav.laser.segment.candidate_groups`; then the chord and solid
-        tests, and the contact tests (free-standing; with a known ground, the
-        height test) unless the group lies within a UAV's ``gates`` (a UAV
-        standing on the ground touches it, and its own state says so).
+        `swarm_relnav.laser.segment.candidate_groups`; then the solid test and,
+        unless the group lies within a UAV's ``gates``, the chord and contact
+        tests (free-standing; with a known ground, height): where the plane
+        cuts a UAV and whether it stands on the ground, its own state says.
         """
         geom, cfg = self.geometry, self.config
         r = scan.ranges_m
@@ -524,13 +524,13 @@ class LaserDetector:
                 tol_m = max(cfg.background_margin_m, 3.0 * float(sigma_r[rays].max()))
                 need = cfg.chord_min_fraction * section_width_m(C_ns, bearing, self._half)
                 hits_n = p_s_n + (geom.dirs_s[rays] * r_rays[:, None]) @ C_ns.T
-                if size + 2.0 * mean_r * geom.dtheta_rad < need:
-                    verdict = "chord"
-                elif see_through_rays(r, int(rays[0]), int(rays[-1]),
-                                      float(r_rays.max()) + tol_m) > cfg.see_through_max_rays:
+                if see_through_rays(r, int(rays[0]), int(rays[-1]),
+                                    float(r_rays.max()) + tol_m) > cfg.see_through_max_rays:
                     verdict = "hollow"
                 elif _in_gate(hits_n.mean(axis=0), gates):
                     pass
+                elif size + 2.0 * mean_r * geom.dtheta_rad < need:
+                    verdict = "chord"
                 elif not free_standing(r, int(rays[0]), int(rays[-1]), cfg.merge_gap_rays + 1,
                                        tol_m):
                     verdict = "attached"
