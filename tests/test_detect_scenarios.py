@@ -301,3 +301,63 @@ def test_rotating_turret_learns_per_angle_bin_and_still_detects():
             seen_by_rev[k // 480] += 1
     assert det.stats.learning_scans >= 400                # the first revolution learns
     assert seen_by_rev[1] >= 2 and seen_by_rev[2] >= 2
+
+
+def test_in_a_level_plane_legs_fail_the_chord_test_and_a_uav_passes():
+    """Level scanner (the replay's frame) at the origin, the background a wall: two 12 cm
+    legs walking past side by side give no fix, a UAV crossing the plane does. (Two legs
+    one behind the other in adjacent rays can still pass: docs/laser.md, "Real scans".)"""
+    from swarm_relnav.laser.mount import TurretMount
+
+    geom = ScanGeometry.utm30lx()
+    mount = TurretMount(C_ts=np.eye(3))
+    pose = ObserverPose(np.zeros(3), np.eye(3))
+    rng = np.random.default_rng(13)
+    wall = Cuboid([0.0, 8.0, 0.0], size_m=[16.0, 0.3, 3.0])
+
+    def run(targets_of, n=60):
+        det = LaserDetector(geom, DetectorConfig(centre="centroid", publish_unassociated=True),
+                            mount)
+        fixes, verdicts = [], []
+        for k in range(n):
+            t = k * geom.scan_period_s
+            scan = simulate_scan(geom, np.eye(3), np.zeros(3), [wall] + targets_of(t),
+                                 beam=BEAM, rng=rng, t_s=t)
+            fixes += det.process(scan, pose)
+            verdicts += [c.verdict for c in det.last_candidates]
+        return fixes, verdicts
+
+    def legs(t):
+        x = -1.0 + 1.2 * t
+        swing = 0.3 * np.sin(2 * np.pi * t)
+        return [Cuboid([x + swing, 3.0, 0.0], size_m=[0.12, 0.12, 0.8]),
+                Cuboid([x - swing, 3.0, 0.0], size_m=[0.12, 0.12, 0.8])]
+
+    fixes, verdicts = run(legs)
+    assert fixes == [] and verdicts.count("chord") >= 40
+    fixes, verdicts = run(lambda t: [Cuboid([-1.0 + 1.2 * t, 3.0, 0.0],
+                                            euler_to_dcm(0.0, 0.0, 0.4))] if t > 0.6 else [])
+    assert len(fixes) >= 10 and "chord" not in verdicts
+
+
+def test_a_uav_standing_on_the_ground_is_fixed_only_through_its_own_state():
+    """The contact tests reject a UAV-sized box on the ground 2 m from a scanner 1 m up,
+    unless a UAV's NavState puts it there (a UAV before take-off)."""
+    pose = ObserverPose(np.array([0.0, 0.0, GROUND_D_M - 1.0]), np.eye(3))
+    C_ns, p_s_n = pose.scanner_pose(LaserDetector(GEOM).mount)
+    parked = Uav("uav1", [2.0, 0.0, GROUND_D_M - 0.125], [0.0, 0.0, 0.0], (0.0, 0.0, 0.3))
+    rng = np.random.default_rng(14)
+    for states_of, publish in ((lambda t: [], True), (lambda t: [parked.state(t, 0.1)], False)):
+        det = LaserDetector(GEOM, DetectorConfig(ground_d_m=GROUND_D_M,
+                                                 publish_unassociated=publish))
+        fixes = []
+        for k in range(det.config.learn_scans + 10):
+            t = k * PERIOD_S
+            scene = [parked.box(t)] if k >= det.config.learn_scans else []
+            scan = simulate_scan(GEOM, C_ns, p_s_n, scene, ground_d_m=GROUND_D_M, beam=BEAM,
+                                 rng=rng, t_s=t)
+            fixes += det.process(scan, pose, states_of(t))
+        if publish:
+            assert fixes == [] and det.stats.by_verdict.get("attached", 0) >= 5
+        else:
+            assert len(fixes) >= 5 and all(f.target == "uav1" for f in fixes)
