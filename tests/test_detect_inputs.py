@@ -122,3 +122,21 @@ def test_warm_up_with_the_ground_above_the_origin(caplog):
         warm_up(GEOM, DetectorConfig(ground_d_m=-2.0))
         warm_up(GEOM, DetectorConfig(ground_d_m=5.0))
     assert "not detected" not in caplog.text
+
+
+def test_the_new_detector_keys_are_checked_and_set_from_a_scenario():
+    from agents.overrides import parse_set
+    from agents.scenario import load_scenario, resolve_scenario
+    from swarm_relnav.errors import ConfigError
+
+    for bad in ({"absorb_s": 0.0}, {"chord_min_fraction": -0.1}, {"min_height_m": -1.0}):
+        with pytest.raises(InputError, match=next(iter(bad))):
+            DetectorConfig(**bad)
+    key = "ugv.ugv1.scanner.detector"
+    sc = load_scenario(resolve_scenario("paper_circle"),
+                       [parse_set(f"{key}.publish_unassociated=true"),
+                        parse_set(f"{key}.absorb_s=3.5")])
+    assert sc.ugvs[0].scanner.detector.publish_unassociated
+    assert sc.ugvs[0].scanner.detector.absorb_s == 3.5
+    with pytest.raises(ConfigError, match="absorb_s must be > 0"):
+        load_scenario(resolve_scenario("paper_circle"), [parse_set(f"{key}.absorb_s=0")])
