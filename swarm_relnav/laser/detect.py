@@ -514,32 +514,16 @@ class LaserDetector:
                                       strict=True):
             rays = idx[a:b]
             r_rays = r[rays]
-            mean_r = float(r_rays.mean())
             bearing = float(geom.theta_rad[rays].mean())
             ends = geom.cos_sin[:, rays[[0, -1]]] * r_rays[[0, -1]]
             size = float(np.hypot(*(ends[:, 1] - ends[:, 0])))
             verdict = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent"}.get(size_verdict)
             if verdict is None:
                 self.stats.candidates += 1
-                tol_m = max(cfg.background_margin_m, 3.0 * float(sigma_r[rays].max()))
-                need = cfg.chord_min_fraction * section_width_m(C_ns, bearing, self._half)
-                hits_n = p_s_n + (geom.dirs_s[rays] * r_rays[:, None]) @ C_ns.T
-                if see_through_rays(r, int(rays[0]), int(rays[-1]),
-                                    float(r_rays.max()) + tol_m) > cfg.see_through_max_rays:
-                    verdict = "hollow"
-                elif _in_gate(hits_n.mean(axis=0), gates):
-                    pass
-                elif size + 2.0 * mean_r * geom.dtheta_rad < need:
-                    verdict = "chord"
-                elif not free_standing(r, int(rays[0]), int(rays[-1]), cfg.merge_gap_rays + 1,
-                                       tol_m):
-                    verdict = "attached"
-                elif (cfg.ground_d_m is not None
-                      and float(hits_n[:, 2].max()) > cfg.ground_d_m - cfg.min_height_m):
-                    verdict = "height"
+                verdict = self._unlike(r, rays, sigma_r, bearing, size, C_ns, p_s_n, gates)
             t_mid = scan.t_s + float(geom.ray_offsets_s[rays[rays.size // 2]])
-            self.last_candidates.append(Candidate(t_mid, mean_r, bearing, size, int(rays.size),
-                                                  verdict or "fix"))
+            self.last_candidates.append(Candidate(t_mid, float(r_rays.mean()), bearing, size,
+                                                  int(rays.size), verdict or "fix"))
             if verdict is not None:
                 self._set_verdict(len(self.last_candidates) - 1, verdict)
                 continue
@@ -547,6 +531,30 @@ class LaserDetector:
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
             out.append((rays, cen, len(self.last_candidates) - 1))
         return out
+
+    def _unlike(self, r: np.ndarray, rays: np.ndarray, sigma_r: np.ndarray, bearing_rad: float,
+                size_m: float, C_ns: np.ndarray, p_s_n: np.ndarray,
+                gates: tuple[np.ndarray, ...] | None) -> str | None:
+        """The UAV-likeness test a group of ``rays`` fails (step 6), or None."""
+        geom, cfg = self.geometry, self.config
+        r_rays = r[rays]
+        first, last = int(rays[0]), int(rays[-1])
+        tol_m = max(cfg.background_margin_m, 3.0 * float(sigma_r[rays].max()))
+        if see_through_rays(r, first, last, float(r_rays.max()) + tol_m) > \
+                cfg.see_through_max_rays:
+            return "hollow"
+        hits_n = p_s_n + (geom.dirs_s[rays] * r_rays[:, None]) @ C_ns.T
+        if _in_gate(hits_n.mean(axis=0), gates):
+            return None
+        need_m = cfg.chord_min_fraction * section_width_m(C_ns, bearing_rad, self._half)
+        if size_m + 2.0 * float(r_rays.mean()) * geom.dtheta_rad < need_m:
+            return "chord"
+        if not free_standing(r, first, last, cfg.merge_gap_rays + 1, tol_m):
+            return "attached"
+        if (cfg.ground_d_m is not None
+                and float(hits_n[:, 2].max()) > cfg.ground_d_m - cfg.min_height_m):
+            return "height"
+        return None
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
