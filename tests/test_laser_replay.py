@@ -167,8 +167,8 @@ DATA = Path(__file__).parent / "data"
 
 @pytest.mark.slow
 @pytest.mark.parametrize("bag, scans, max_fixes", [
-    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 197),
-    ("leg_tracker_negative_2_rear_scan.bag", 435, 2626),
+    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 203),
+    ("leg_tracker_negative_2_rear_scan.bag", 435, 2637),
 ])
 def test_real_bags_without_a_uav_give_candidates_and_fixes_only_when_asked(tmp_path, capsys,
                                                                            bag, scans,

@@ -144,7 +144,7 @@ class DetectorConfig:
     still_step_rad: float = math.radians(0.1)
     absorb_s: float = 2.0
     chord_min_fraction: float = 0.5
-    see_through_max_rays: int = 1
+    see_through_max_rays: int = 3
     min_height_m: float = 0.5
     publish_unassociated: bool = False
 
