@@ -185,3 +185,31 @@ def test_free_standing_and_see_through():
         see_through_rays(legs, 5, 2, 3.0)
     with pytest.raises(InputError, match="first <= last"):
         free_standing(legs, 0, 7, 1, 0.1)
+
+
+def test_section_span_bounds_the_cut_from_above():
+    from swarm_relnav.fix import ObserverPose
+    from swarm_relnav.laser.mount import TurretMount
+    from swarm_relnav.laser.segment import section_span_m
+
+    half = np.array([0.3, 0.3, 0.125])
+    # Level plane: the 0.6 m square's diagonal; vertical plane: 0.85 m × 0.25 m at 45° yaw.
+    assert section_span_m(np.eye(3), half) == pytest.approx(0.6 * np.sqrt(2.0), rel=1e-9)
+    C_ns, _ = ObserverPose(np.zeros(3), np.eye(3)).scanner_pose(TurretMount())
+    assert section_span_m(C_ns, half) == pytest.approx(np.hypot(0.6 * np.sqrt(2.0), 0.25),
+                                                       rel=1e-9)
+
+
+def test_behind_chord_finds_a_leg_behind_a_leg_not_a_box_corner():
+    from swarm_relnav.laser.segment import behind_chord
+
+    theta = np.radians(np.arange(40) * 0.35)
+    cos_sin = np.array([np.cos(theta), np.sin(theta)])
+    # A box corner seen from outside bulges towards the scanner: nothing behind the chord.
+    corner = 3.0 + 0.004 * np.abs(np.arange(40) - 20.0)
+    assert behind_chord(corner, cos_sin, np.arange(40), 0.09) == 0
+    # A leg at 3 m, then the other 0.4 m behind it: the rear leg lies behind the chord.
+    legs = np.where(np.arange(40) < 20, 3.0, 3.4)
+    assert behind_chord(legs, cos_sin, np.arange(40), 0.09) >= 5
+    with pytest.raises(InputError, match=">= 2 rays"):
+        behind_chord(legs, cos_sin, np.array([3]), 0.09)

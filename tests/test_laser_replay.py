@@ -63,6 +63,7 @@ def test_bag_statistics(tmp_path, capsys):
     (lambda d: _bag(d / "bag"), ["bag", "--topic", "/lidar"], "no LaserScan topic '/lidar'"),
     (lambda d: _bag(d / "bag", ranges_len=7), ["bag"], "LaserScan has 7 ranges"),
     (lambda d: None, ["absent.scip"], "no such file"),
+    (lambda d: None, ["absent.bag", "--height", "-1"], "argument --height: must lie in"),
     (lambda d: (d / "x.scip").write_bytes(_scip_capture()), ["x.scip", "--topic", "/s"],
      "--topic applies to bags only"),
 ])
@@ -167,27 +168,36 @@ DATA = Path(__file__).parent / "data"
 
 @pytest.mark.slow
 @pytest.mark.parametrize("bag, scans, max_fixes", [
-    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 203),
-    ("leg_tracker_negative_2_rear_scan.bag", 435, 2637),
+    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 17),
+    ("leg_tracker_negative_2_rear_scan.bag", 435, 1046),
 ])
-def test_real_bags_without_a_uav_give_candidates_and_fixes_only_when_asked(tmp_path, capsys,
-                                                                           bag, scans,
-                                                                           max_fixes):
-    """Public bags, no UAV in view (tests/data/README.md). Without UAV states nothing is a
-    fix; with --publish-unassociated the likeness tests alone stand between a leg and a
-    fix: at most the figures of docs/laser.md ("Real scans")."""
+def test_real_bags_without_a_uav_give_candidates_and_no_fix_with_a_known_ground(
+        tmp_path, capsys, bag, scans, max_fixes):
+    """Public bags, no UAV in view (tests/data/README.md), replayed with
+    --publish-unassociated so that the likeness tests alone stand between a leg and a fix:
+    with the ground unknown, at most the figures of docs/laser.md ("Real scans"); with the
+    scanner's height known (below min_height_m) none; without UAV states and without
+    --publish-unassociated none either."""
     assert main(["replay", str(DATA / bag), "--out", str(tmp_path / "plain")]) == 0
     assert _rows(tmp_path / "plain" / "fixes.csv") == []
     cands = _rows(tmp_path / "plain" / "candidates.csv")
     assert len(_rows(tmp_path / "plain" / "scans.csv")) == scans
-    assert {c["verdict"] for c in cands} <= {"rays", "extent", "chord", "hollow", "attached",
-                                             "unconfirmed", "unassociated"}
+    assert {c["verdict"] for c in cands} <= {"rays", "extent", "chord", "hollow", "concave",
+                                             "attached", "unconfirmed", "unassociated"}
     assert sum(c["verdict"] == "chord" for c in cands) > 1000     # legs are too narrow
+    assert sum(c["verdict"] == "concave" for c in cands) > 50     # a leg behind a leg
     capsys.readouterr()
     assert main(["replay", str(DATA / bag), "--publish-unassociated",
                  "--out", str(tmp_path / "on")]) == 0
     fixes = _rows(tmp_path / "on" / "fixes.csv")
-    assert len(fixes) <= max_fixes
+    assert 0 < len(fixes) <= max_fixes
     assert f"{len(fixes)} fixes" in capsys.readouterr().out
     assert [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")].count(
         "fix") == len(fixes)
+    assert main(["replay", str(DATA / bag), "--publish-unassociated", "--height", "0.3",
+                 "--out", str(tmp_path / "ground")]) == 0
+    out = capsys.readouterr().out
+    assert ", 0 fixes (0.000 per scan)" in out
+    assert _rows(tmp_path / "ground" / "fixes.csv") == []
+    verdicts = [c["verdict"] for c in _rows(tmp_path / "ground" / "candidates.csv")]
+    assert len(verdicts) == len(cands) and verdicts.count("height") >= 72

@@ -9,11 +9,12 @@ Each scan is printed with its statistics and its counts of candidates and
 fixes; the fixes follow (time, range and bearing in the scanner's plane,
 rays, scans, target, method). Recordings carry no UGV pose, so the scanner
 is taken as standing still at the origin (scan plane = its own x–y plane,
-level): the background model learns the scene from the first
-``learn_scans`` scans and keeps learning, then returns in front of it are
-segmented, size-, chord-tested and confirmed M of N
-(`swarm_relnav.laser.detect`). A recording has no UAV states, so no
-candidate is explained by a UAV and none becomes a fix unless
+level), ``--height`` above a level ground if given (else the ground is
+unknown and the detector's ground and height tests do not apply): the
+background model learns the scene from the first ``learn_scans`` scans
+and keeps learning, then returns in front of it are segmented, size- and
+likeness-tested and confirmed M of N (`swarm_relnav.laser.detect`). A
+recording has no UAV states, so no candidate is explained by a UAV and none becomes a fix unless
 ``--publish-unassociated`` (then with the target ``unknown`` and a
 ``centroid`` centre). ``--out DIR`` writes ``DIR/scans.csv``,
 ``DIR/candidates.csv`` (every candidate the segmenter found and the test
@@ -64,9 +65,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--topic", metavar="T", help="LaserScan topic of a bag (default: the only one)")
     p.add_argument("--out", metavar="DIR",
                    help="also write DIR/scans.csv, DIR/candidates.csv and DIR/fixes.csv")
+    p.add_argument("--height", metavar="M", type=_height_m,
+                   help="the scanner's height above a level ground (m): the detector then "
+                        "knows the ground (default: unknown)")
     p.add_argument("--publish-unassociated", action="store_true",
                    help="make fixes (target unknown) of confirmed candidates no UAV explains, "
                         "as detector.publish_unassociated = true does on a rover")
+
+
+def _height_m(text: str) -> float:
+    """``--height``: a finite height (m) of at most 100 m."""
+    try:
+        h = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= h <= 100.0:
+        raise argparse.ArgumentTypeError(f"must lie in 0..100 m, got {text}")
+    return h
 
 
 def detect_format(path: Path) -> str:
@@ -151,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
     path = Path(args.file)
     scans = enumerate(read_scans(path, args.format, args.topic))
     first = next(scans, None)                 # a missing or unreadable file fails here
-    config = DetectorConfig(centre="centroid", publish_unassociated=args.publish_unassociated)
+    config = DetectorConfig(centre="centroid", publish_unassociated=args.publish_unassociated,
+                            ground_d_m=args.height)
     det = None
     n_scans, verdicts, fixes_out = 0, Counter(), []
     with ExitStack() as stack:

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -59,22 +59,29 @@ from .scan import LaserScan
 from .segment import (
     GROUP_TOO_FEW_RAYS,
     GROUP_TOO_LONG,
-    candidate_groups,
-    free_standing,
-    section_width_m,
-    see_through_rays,
+    LIKE_ATTACHED,
+    LIKE_CHORD,
+    LIKE_CONCAVE,
+    LIKE_HEIGHT,
+    LIKE_HOLLOW,
+    LIKE_OK,
+    classify_groups,
 )
 from .targets import UAV_SIZE_M, Cuboid
 
 __all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
 
-VERDICTS = ("rays", "extent", "hollow", "chord", "attached", "height", "unconfirmed",
-            "unassociated", "fix")
+VERDICTS = ("rays", "extent", "hollow", "chord", "concave", "attached", "height",
+            "unconfirmed", "unassociated", "fix")
 """What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
 _QUAT_TOL = 1e-6
 _AXES = np.arange(3)
 _NO_MEMBERS = (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
+_NO_GATES = (np.empty((0, 3)), np.empty(0))
+_VERDICT_OF = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent", LIKE_HOLLOW: "hollow",
+               LIKE_CHORD: "chord", LIKE_CONCAVE: "concave", LIKE_ATTACHED: "attached",
+               LIKE_HEIGHT: "height"}
 
 
 @dataclass(frozen=True)
@@ -143,7 +150,7 @@ class DetectorConfig:
     still_step_m: float = 0.005
     still_step_rad: float = math.radians(0.1)
     absorb_s: float = 2.0
-    chord_min_fraction: float = 0.5
+    chord_min_fraction: float = 0.7
     see_through_max_rays: int = 3
     min_height_m: float = 0.5
     publish_unassociated: bool = False
@@ -283,14 +290,6 @@ def _protected_rays(ranges_m: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
     return out
 
 
-def _in_gate(p_n: np.ndarray, gates: tuple[np.ndarray, ...] | None) -> bool:
-    """True if ``p_n`` (3,) lies within a UAV's gate (`LaserDetector._gates`)."""
-    if gates is None:
-        return False
-    centres, radii = gates
-    return bool(np.any(np.sum((centres - p_n) ** 2, axis=1) <= radii**2))
-
-
 def _both_within(moved: tuple[float, float], limits: tuple[float, float]) -> bool:
     return moved[0] <= limits[0] and moved[1] <= limits[1]
 
@@ -347,8 +346,8 @@ class LaserDetector:
         self._stack_states: list[NavState] = []
         self._stack: tuple[np.ndarray, ...] = ()
         self._seq = 0
-        # Every group the segmenter found in the latest `process` call, with its verdict.
-        self.last_candidates: list[Candidate] = []
+        self._cand_rows: list[tuple] = []       # (t_s, range_m, bearing_rad, size_m, n_rays)
+        self._verdicts: list[str] = []
         self._scan_no = 0
         self._sigma_theta = geometry.dtheta_rad / math.sqrt(12.0)
 
@@ -378,18 +377,20 @@ class LaserDetector:
         return still
 
     def _stacked(self, states: list[NavState]) -> tuple[np.ndarray, ...]:
-        """Positions (U, 3), velocities (U, 3), times (U,) and floored covariances (U, 3, 3)
-        of the UAV states; kept while the same state objects come back (they change at
-        their 10 Hz broadcast rate, scans come at 40 Hz)."""
+        """Positions (U, 3), velocities (U, 3), times (U,), floored covariances (U, 3, 3)
+        and gate radii (U,) m (`_gates`) of the UAV states; kept while the same state
+        objects come back (they change at their 10 Hz broadcast rate, scans come at 40 Hz)."""
         # Only NavStates are immutable (read-only arrays); anything else is restacked.
         key = tuple(map(id, states)) if all(type(s) is NavState for s in states) else None
         if key is None or self._stack_key != key:
             std = np.array([s.pos_std_m for s in states]).reshape(-1, 3)
             cov = np.zeros((len(states), 3, 3))
             cov[:, _AXES, _AXES] = np.maximum(std, self.config.state_min_std_m) ** 2
+            radius = (0.5 * self._diag_m + math.sqrt(self.config.gate_chi2)
+                      * np.sqrt(cov[:, _AXES, _AXES].max(axis=1)))
             self._stack = (np.array([s.p_n for s in states]).reshape(-1, 3),
                            np.array([s.v_n for s in states]).reshape(-1, 3),
-                           np.array([s.t for s in states], dtype=float), cov)
+                           np.array([s.t for s in states], dtype=float), cov, radius)
             # The states themselves are kept too: an id is unique only while its object lives.
             self._stack_key, self._stack_states = key, list(states)
         return self._stack
@@ -428,7 +429,8 @@ class LaserDetector:
             raise InputError(f"scan has {scan.geometry.n_rays} rays, the detector's geometry "
                              f"{geom.n_rays}")
         self._scan_no += 1
-        self.last_candidates = []
+        self._cand_rows: list[tuple] = []
+        self._verdicts: list[str] = []
         states = self._states(uav_states)
         r = scan.ranges_m
         sigma_r = self.sigma_r_m(r)
@@ -480,15 +482,19 @@ class LaserDetector:
         """
         if not states:
             return None
-        p0, v, t0, cov = self._stacked(states)
-        sigma = np.sqrt(cov[:, _AXES, _AXES].max(axis=1))
-        return (p0 + v * (t_s - t0)[:, None],
-                0.5 * self._diag_m + math.sqrt(self.config.gate_chi2) * sigma)
+        p0, v, t0, _, radius = self._stacked(states)
+        return p0 + v * (t_s - t0)[:, None], radius
 
     def _set_verdict(self, k: int, verdict: str) -> None:
         """Record ``verdict`` for candidate ``k`` of this scan."""
-        self.last_candidates[k] = replace(self.last_candidates[k], verdict=verdict)
+        self._verdicts[k] = verdict
         self.stats.by_verdict[verdict] = self.stats.by_verdict.get(verdict, 0) + 1
+
+    @property
+    def last_candidates(self) -> list[Candidate]:
+        """Every group the segmenter found in the latest `process` call, with its verdict."""
+        return [Candidate(t, rng, brg, size, n, v) for (t, rng, brg, size, n), v
+                in zip(self._cand_rows, self._verdicts, strict=True)]
 
     def _candidates(self, scan: LaserScan, idx: np.ndarray, sigma_r: np.ndarray,
                     C_ns: np.ndarray, p_s_n: np.ndarray,
@@ -496,65 +502,38 @@ class LaserDetector:
         """Groups of the returns ``idx`` that pass the size and likeness tests, with their
         centroid centres and their index in ``last_candidates``.
 
-        Lone returns, segmentation, joining of split pieces and the size tests:
-        `swarm_relnav.laser.segment.candidate_groups`; then the solid test and,
-        unless the group lies within a UAV's ``gates``, the chord and contact
-        tests (free-standing; with a known ground, height): where the plane
-        cuts a UAV and whether it stands on the ground, its own state says.
+        Lone returns, segmentation, joining of split pieces, the size tests and the
+        likeness tests (step 6): `swarm_relnav.laser.segment.classify_groups`.
         """
         geom, cfg = self.geometry, self.config
         r = scan.ranges_m
-        idx, g_start, g_stop, verdicts, n_segments = candidate_groups(
+        gate_p, gate_r = _NO_GATES if gates is None else gates
+        idx, g_start, g_stop, verdicts, stats, n_segments = classify_groups(
             r, idx, geom.cos_sin, sigma_r, geom.dtheta_rad, cfg.lambda_rad, cfg.max_gap_rays,
             cfg.merge_gap_rays, self._diag_m + cfg.extent_margin_m, min(cfg.uav_size_m),
-            cfg.min_rays_fraction, cfg.min_rays_floor)
+            cfg.min_rays_fraction, cfg.min_rays_floor, geom.theta_rad, geom.dirs_s, C_ns,
+            p_s_n, gate_p, gate_r, self._half, cfg.chord_min_fraction,
+            cfg.see_through_max_rays, cfg.background_margin_m,
+            math.nan if cfg.ground_d_m is None else cfg.ground_d_m, cfg.min_height_m)
         self.stats.segments += n_segments
         out = []
-        for a, b, size_verdict in zip(g_start.tolist(), g_stop.tolist(), verdicts.tolist(),
-                                      strict=True):
+        for a, b, code, (mean_r, bearing, size) in zip(g_start.tolist(), g_stop.tolist(),
+                                                       verdicts.tolist(), stats.tolist(),
+                                                       strict=True):
             rays = idx[a:b]
-            r_rays = r[rays]
-            bearing = float(geom.theta_rad[rays].mean())
-            ends = geom.cos_sin[:, rays[[0, -1]]] * r_rays[[0, -1]]
-            size = float(np.hypot(*(ends[:, 1] - ends[:, 0])))
-            verdict = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent"}.get(size_verdict)
-            if verdict is None:
-                self.stats.candidates += 1
-                verdict = self._unlike(r, rays, sigma_r, bearing, size, C_ns, p_s_n, gates)
+            k = len(self._cand_rows)
             t_mid = scan.t_s + float(geom.ray_offsets_s[rays[rays.size // 2]])
-            self.last_candidates.append(Candidate(t_mid, float(r_rays.mean()), bearing, size,
-                                                  int(rays.size), verdict or "fix"))
-            if verdict is not None:
-                self._set_verdict(len(self.last_candidates) - 1, verdict)
+            self._cand_rows.append((t_mid, mean_r, bearing, size, rays.size))
+            self._verdicts.append("fix")
+            if code not in (GROUP_TOO_FEW_RAYS, GROUP_TOO_LONG):
+                self.stats.candidates += 1
+            if code != LIKE_OK:
+                self._set_verdict(k, _VERDICT_OF[code])
                 continue
-            cen = centroid_centre(r_rays, geom.theta_rad[rays], sigma_r[rays],
+            cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
-            out.append((rays, cen, len(self.last_candidates) - 1))
+            out.append((rays, cen, k))
         return out
-
-    def _unlike(self, r: np.ndarray, rays: np.ndarray, sigma_r: np.ndarray, bearing_rad: float,
-                size_m: float, C_ns: np.ndarray, p_s_n: np.ndarray,
-                gates: tuple[np.ndarray, ...] | None) -> str | None:
-        """The UAV-likeness test a group of ``rays`` fails (step 6), or None."""
-        geom, cfg = self.geometry, self.config
-        r_rays = r[rays]
-        first, last = int(rays[0]), int(rays[-1])
-        tol_m = max(cfg.background_margin_m, 3.0 * float(sigma_r[rays].max()))
-        if see_through_rays(r, first, last, float(r_rays.max()) + tol_m) > \
-                cfg.see_through_max_rays:
-            return "hollow"
-        hits_n = p_s_n + (geom.dirs_s[rays] * r_rays[:, None]) @ C_ns.T
-        if _in_gate(hits_n.mean(axis=0), gates):
-            return None
-        need_m = cfg.chord_min_fraction * section_width_m(C_ns, bearing_rad, self._half)
-        if size_m + 2.0 * float(r_rays.mean()) * geom.dtheta_rad < need_m:
-            return "chord"
-        if not free_standing(r, first, last, cfg.merge_gap_rays + 1, tol_m):
-            return "attached"
-        if (cfg.ground_d_m is not None
-                and float(hits_n[:, 2].max()) > cfg.ground_d_m - cfg.min_height_m):
-            return "height"
-        return None
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
@@ -566,7 +545,7 @@ class LaserDetector:
         det_p = np.array([c.p_n for c in chain])
         det_cov = np.array([c.cov_n for c in chain])
         t_mid = sum(times) / len(times)               # all hits of one scan: within 25 ms
-        p0, v, t0, uav_cov = self._stacked(states)
+        p0, v, t0, uav_cov, _ = self._stacked(states)
         uav_p = p0 + v * (t_mid - t0)[:, None]
         match = associate(det_p, det_cov, uav_p, uav_cov, cfg.gate_chi2, cfg.ambiguity_chi2)
         fixes = []

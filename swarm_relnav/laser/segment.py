@@ -50,8 +50,10 @@ import numpy as np
 from swarm_relnav.errors import InputError
 from swarm_relnav.jit import kernel
 
-__all__ = ["GROUP_OK", "GROUP_TOO_FEW_RAYS", "GROUP_TOO_LONG", "Segments", "candidate_groups",
-           "free_standing", "min_rays", "section_width_m", "see_through_rays", "segment"]
+__all__ = ["GROUP_OK", "GROUP_TOO_FEW_RAYS", "GROUP_TOO_LONG", "LIKE_ATTACHED", "LIKE_CHORD",
+           "LIKE_CONCAVE", "LIKE_HEIGHT", "LIKE_HOLLOW", "LIKE_OK", "Segments", "candidate_groups",
+           "behind_chord", "classify_groups", "free_standing", "min_rays", "section_span_m",
+           "section_width_m", "see_through_rays", "segment"]
 
 GROUP_OK = 0
 """Verdict of a group that passed the size tests."""
@@ -278,12 +280,14 @@ def _candidate_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray
 
 
 @kernel
-def _section_width_min(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray, n_yaw: int,
-                       signs: np.ndarray, edges: np.ndarray) -> float:
-    """`section_width_m` (the box corners ``signs`` (8, 3), its ``edges`` (12, 2))."""
+def _section_bounds(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray, n_yaw: int,
+                    signs: np.ndarray, edges: np.ndarray) -> tuple[float, float]:
+    """`section_width_m` and `section_span_m` (box corners ``signs`` (8, 3), ``edges`` (12, 2))."""
     ex, ey = -math.sin(bearing_rad), math.cos(bearing_rad)   # across the line of sight
     corners = np.empty((8, 3))
+    cut = np.empty((12, 2))
     best = math.inf
+    span2 = 0.0
     for k in range(n_yaw):
         psi = math.pi * k / n_yaw
         c, s = math.cos(psi), math.sin(psi)
@@ -293,6 +297,7 @@ def _section_width_min(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray,
             for a in range(3):                                       # into s: C_sn = C_nsᵀ
                 corners[m, a] = C_ns[0, a] * v0 + C_ns[1, a] * v1 + C_ns[2, a] * v2
         lo, hi = math.inf, -math.inf
+        n_cut = 0
         for e in range(edges.shape[0]):
             pa, pb = corners[edges[e, 0]], corners[edges[e, 1]]
             za, zb = pa[2], pb[2]
@@ -301,12 +306,17 @@ def _section_width_min(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray,
             w = 0.0 if za == zb else za / (za - zb)
             x = pa[0] + w * (pb[0] - pa[0])
             y = pa[1] + w * (pb[1] - pa[1])
+            for q in range(n_cut):
+                span2 = max(span2, (x - cut[q, 0]) ** 2 + (y - cut[q, 1]) ** 2)
+            cut[n_cut, 0] = x
+            cut[n_cut, 1] = y
+            n_cut += 1
             d = x * ex + y * ey
             lo = min(lo, d)
             hi = max(hi, d)
         if hi > lo:
             best = min(best, hi - lo)
-    return best if best < math.inf else 0.0
+    return (best if best < math.inf else 0.0), math.sqrt(span2)
 
 
 def section_width_m(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray,
@@ -323,8 +333,22 @@ def section_width_m(C_ns: np.ndarray, bearing_rad: float, half_m: np.ndarray,
     half = np.asarray(half_m, dtype=float)
     if C.shape != (3, 3) or half.shape != (3,) or n_yaw < 1:
         raise InputError("section_width_m: need C_ns (3, 3), half_m (3,) and n_yaw >= 1")
-    return float(_section_width_min(C, float(bearing_rad), half, int(n_yaw), _BOX_SIGNS,
-                                    _BOX_EDGES))
+    return float(_section_bounds(C, float(bearing_rad), half, int(n_yaw), _BOX_SIGNS,
+                                 _BOX_EDGES)[0])
+
+
+def section_span_m(C_ns: np.ndarray, half_m: np.ndarray, n_yaw: int = 12) -> float:
+    """Largest distance (m) between two points of a level UAV's cut by the scan plane.
+
+    Same UAV and yaws as `section_width_m`; the diameter of the cut polygon,
+    the largest over the yaws, bounds a candidate's end-to-end size from above
+    (module docstring: the chord test).
+    """
+    C = np.asarray(C_ns, dtype=float)
+    half = np.asarray(half_m, dtype=float)
+    if C.shape != (3, 3) or half.shape != (3,) or n_yaw < 1:
+        raise InputError("section_span_m: need C_ns (3, 3), half_m (3,) and n_yaw >= 1")
+    return float(_section_bounds(C, 0.0, half, int(n_yaw), _BOX_SIGNS, _BOX_EDGES)[1])
 
 
 @kernel
@@ -391,3 +415,182 @@ def see_through_rays(ranges_m: np.ndarray, first: int, last: int, far_m: float) 
     if r.ndim != 1 or not 0 <= first <= last < r.size:
         raise InputError("see_through_rays: need 1-D ranges_m and 0 <= first <= last < R")
     return int(_see_through(r, int(first), int(last), float(far_m)))
+
+
+@kernel
+def _behind_chord(ranges_m: np.ndarray, cos_sin: np.ndarray, rays: np.ndarray,
+                  tol_m: float) -> int:
+    """`behind_chord`."""
+    f, la = rays[0], rays[-1]
+    x0, y0 = cos_sin[0, f] * ranges_m[f], cos_sin[1, f] * ranges_m[f]
+    dx, dy = cos_sin[0, la] * ranges_m[la] - x0, cos_sin[1, la] * ranges_m[la] - y0
+    count = 0
+    for q in range(1, rays.size - 1):
+        i = rays[q]
+        den = cos_sin[0, i] * dy - cos_sin[1, i] * dx
+        if den == 0.0:
+            continue
+        if ranges_m[i] > (x0 * dy - y0 * dx) / den + tol_m:   # range of the chord on ray i
+            count += 1
+    return count
+
+
+def behind_chord(ranges_m: np.ndarray, cos_sin: np.ndarray, rays: np.ndarray,
+                 tol_m: float) -> int:
+    """Hits of ``rays`` (increasing, ≥ 2) between the first and last lying farther than
+    ``tol_m`` (m) behind the straight chord joining those two (module docstring: the
+    convex test). ``ranges_m`` (R,), ``cos_sin`` (2, R) the ray directions in s."""
+    r = np.asarray(ranges_m, dtype=float)
+    rays = np.asarray(rays, dtype=np.int64)
+    if (r.ndim != 1 or np.shape(cos_sin) != (2, r.size) or rays.ndim != 1 or rays.size < 2
+            or not 0 <= int(rays.min()) <= int(rays.max()) < r.size):
+        raise InputError("behind_chord: need ranges_m (R,), cos_sin (2, R) and >= 2 rays "
+                         "in 0..R-1")
+    return int(_behind_chord(r, np.asarray(cos_sin, dtype=float), rays, float(tol_m)))
+
+
+LIKE_OK, LIKE_HOLLOW, LIKE_CHORD, LIKE_CONCAVE, LIKE_ATTACHED, LIKE_HEIGHT = 0, 3, 4, 5, 6, 7
+"""Verdicts of `likeness` beyond the size verdicts (`GROUP_OK` = `LIKE_OK`, 1, 2)."""
+
+
+@kernel
+def _likeness(ranges_m: np.ndarray, idx: np.ndarray, g_start: np.ndarray, g_stop: np.ndarray,
+              size_verdict: np.ndarray, cos_sin: np.ndarray, theta_rad: np.ndarray,
+              dirs_s: np.ndarray, C_ns: np.ndarray, p_s_n: np.ndarray, sigma_r_m: np.ndarray,
+              dtheta_rad: float, gate_p_n: np.ndarray, gate_r_m: np.ndarray, half_m: np.ndarray,
+              chord_min_fraction: float, see_through_max: int, reach_rays: int,
+              margin_m: float, ground_d_m: float, min_height_m: float, signs: np.ndarray,
+              edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`likeness`."""
+    n_g = g_start.size
+    verdict = np.empty(n_g, dtype=np.int64)
+    stats = np.empty((n_g, 3))
+    span_m = -1.0
+    for k in range(n_g):
+        rays = idx[g_start[k]:g_stop[k]]
+        first, last = rays[0], rays[-1]
+        r_sum, th_sum, r_max, s_max = 0.0, 0.0, 0.0, 0.0
+        c0, c1, c2, z_max = 0.0, 0.0, 0.0, -math.inf
+        for i in rays:
+            r = ranges_m[i]
+            r_sum += r
+            th_sum += theta_rad[i]
+            r_max = max(r_max, r)
+            s_max = max(s_max, sigma_r_m[i])
+            d0, d1, d2 = r * dirs_s[i, 0], r * dirs_s[i, 1], r * dirs_s[i, 2]
+            z = p_s_n[2] + C_ns[2, 0] * d0 + C_ns[2, 1] * d1 + C_ns[2, 2] * d2
+            c0 += p_s_n[0] + C_ns[0, 0] * d0 + C_ns[0, 1] * d1 + C_ns[0, 2] * d2
+            c1 += p_s_n[1] + C_ns[1, 0] * d0 + C_ns[1, 1] * d1 + C_ns[1, 2] * d2
+            c2 += z
+            z_max = max(z_max, z)
+        n = rays.size
+        mean_r, bearing = r_sum / n, th_sum / n
+        size = math.hypot(cos_sin[0, last] * ranges_m[last] - cos_sin[0, first] * ranges_m[first],
+                          cos_sin[1, last] * ranges_m[last] - cos_sin[1, first] * ranges_m[first])
+        stats[k, 0], stats[k, 1], stats[k, 2] = mean_r, bearing, size
+        verdict[k] = size_verdict[k]
+        if size_verdict[k] != LIKE_OK:
+            continue
+        tol = max(margin_m, 3.0 * s_max)
+        if _see_through(ranges_m, first, last, r_max + tol) > see_through_max:
+            verdict[k] = LIKE_HOLLOW
+            continue
+        c0, c1, c2 = c0 / n, c1 / n, c2 / n
+        gated = False
+        for j in range(gate_p_n.shape[0]):
+            e0, e1, e2 = c0 - gate_p_n[j, 0], c1 - gate_p_n[j, 1], c2 - gate_p_n[j, 2]
+            if e0 * e0 + e1 * e1 + e2 * e2 <= gate_r_m[j] * gate_r_m[j]:
+                gated = True
+                break
+        if gated:
+            continue
+        width_m, span = _section_bounds(C_ns, bearing, half_m, 12, signs, edges)
+        if span_m < 0.0:
+            span_m = span                                 # one plane: the same for all
+        if (size + 2.0 * mean_r * dtheta_rad < chord_min_fraction * width_m
+                or size > span_m + 3.0 * s_max):
+            verdict[k] = LIKE_CHORD
+        elif _behind_chord(ranges_m, cos_sin, rays, 3.0 * s_max) > 1:
+            verdict[k] = LIKE_CONCAVE
+        elif not _free_standing(ranges_m, first, last, reach_rays, tol):
+            verdict[k] = LIKE_ATTACHED
+        elif not math.isnan(ground_d_m) and z_max > ground_d_m - min_height_m:
+            verdict[k] = LIKE_HEIGHT
+    return verdict, stats
+
+
+@kernel
+def _classify_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
+                     sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
+                     max_gap_rays: int, merge_gap_rays: int, limit_m: float,
+                     smallest_edge_m: float, fraction: float, floor_rays: int,
+                     theta_rad: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
+                     p_s_n: np.ndarray, gate_p_n: np.ndarray, gate_r_m: np.ndarray,
+                     half_m: np.ndarray, chord_min_fraction: float, see_through_max: int,
+                     margin_m: float, ground_d_m: float, min_height_m: float,
+                     signs: np.ndarray, edges: np.ndarray) -> tuple:
+    """`classify_groups`: `_candidate_groups`, then `_likeness` on its groups."""
+    idx, g_start, g_stop, size_verdict, n_segments = _candidate_groups(
+        ranges_m, idx, cos_sin, sigma_r_m, dtheta_rad, lambda_rad, max_gap_rays, merge_gap_rays,
+        limit_m, smallest_edge_m, fraction, floor_rays)
+    verdict, stats = _likeness(ranges_m, idx, g_start, g_stop, size_verdict, cos_sin, theta_rad,
+                               dirs_s, C_ns, p_s_n, sigma_r_m, dtheta_rad, gate_p_n, gate_r_m,
+                               half_m, chord_min_fraction, see_through_max, merge_gap_rays + 1,
+                               margin_m, ground_d_m, min_height_m, signs, edges)
+    return idx, g_start, g_stop, verdict, stats, n_segments
+
+
+def classify_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
+                    sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
+                    max_gap_rays: int, merge_gap_rays: int, limit_m: float,
+                    smallest_edge_m: float, fraction: float, floor_rays: int,
+                    theta_rad: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
+                    p_s_n: np.ndarray, gate_p_n: np.ndarray, gate_r_m: np.ndarray,
+                    half_m: np.ndarray, chord_min_fraction: float, see_through_max: int,
+                    margin_m: float, ground_d_m: float, min_height_m: float) -> tuple:
+    """`candidate_groups` and the UAV-likeness tests of its groups, in one compiled pass.
+
+    Parameters
+    ----------
+    ranges_m ... floor_rays : as in `candidate_groups` (``ranges_m`` the whole scan, NaN =
+        no return).
+    theta_rad (R,), dirs_s (R, 3) : ray angles and directions in s.
+    C_ns (3, 3), p_s_n (3,) : scanner attitude and position in n.
+    gate_p_n (U, 3), gate_r_m (U,) : the UAVs' gates (centre in n, radius m); a group whose
+        centroid lies in one gets the solid test only.
+    half_m (3,), chord_min_fraction : the UAV's half edges and the chord's lower share.
+    see_through_max : longest run of see-through rays allowed (solid test).
+    margin_m : least tolerance (m) of the solid and free-standing tests (reach:
+        ``merge_gap_rays + 1`` rays).
+    ground_d_m, min_height_m : ground D in n (NaN: unknown) and least height of a hit (m).
+
+    Returns
+    -------
+    ``(idx, g_start, g_stop, verdict, stats, n_segments)``: as `candidate_groups`, with
+    ``verdict`` (G,) one of `GROUP_OK` (= `LIKE_OK`), `GROUP_TOO_FEW_RAYS`,
+    `GROUP_TOO_LONG`, `LIKE_HOLLOW`, `LIKE_CHORD`, `LIKE_CONCAVE`, `LIKE_ATTACHED`,
+    `LIKE_HEIGHT` (module docstring), and ``stats`` (G, 3) each group's mean range (m),
+    mean ray angle (rad) and end-to-end size (m).
+    """
+    n = np.shape(ranges_m)[0] if np.ndim(ranges_m) == 1 else -1
+    arrays = (ranges_m, idx, cos_sin, sigma_r_m, theta_rad, dirs_s, C_ns, p_s_n, gate_p_n,
+              gate_r_m, half_m)
+    # Shapes and index bounds keep the compiled pass inside its arrays (it does not check).
+    if (n < 0 or not all(type(x) is np.ndarray for x in arrays) or idx.dtype != np.int64
+            or sigma_r_m.shape != (n,) or cos_sin.shape != (2, n) or idx.ndim != 1
+            or theta_rad.shape != (n,) or dirs_s.shape != (n, 3) or C_ns.shape != (3, 3)
+            or p_s_n.shape != (3,) or half_m.shape != (3,)
+            or gate_p_n.shape != (gate_r_m.size, 3)
+            or (idx.size and not 0 <= idx[0] and idx[-1] < n)
+            or (idx.size > 1 and np.diff(idx).min() < 1)):
+        raise InputError("classify_groups: ndarrays ranges_m, sigma_r_m, theta_rad (R,), "
+                         "cos_sin (2, R), dirs_s (R, 3), increasing int64 ray indices idx in "
+                         "0..R-1, C_ns (3, 3), p_s_n (3,), half_m (3,) and gates (U, 3), (U,) "
+                         "needed")
+    return _classify_groups(ranges_m, idx, cos_sin, sigma_r_m, float(dtheta_rad),
+                            float(lambda_rad), int(max_gap_rays), int(merge_gap_rays),
+                            float(limit_m), float(smallest_edge_m), float(fraction),
+                            int(floor_rays), theta_rad, dirs_s, C_ns, p_s_n, gate_p_n, gate_r_m,
+                            half_m, float(chord_min_fraction), int(see_through_max),
+                            float(margin_m), float(ground_d_m), float(min_height_m), _BOX_SIGNS,
+                            _BOX_EDGES)
