@@ -17,11 +17,10 @@ the UAVs' broadcast NavStates, and returns the relative fixes it confirms:
 5. segmentation (lone returns dropped, then segmented again so that a
    short reading inside a UAV does not split it) and the size tests
    (`swarm_relnav.laser.segment`);
-6. UAV likeness: the solid test
-   (`swarm_relnav.laser.segment.see_through_rays`) and, unless a UAV's
-   state puts the candidate there, the chord test against the UAV's cut by
-   the scan plane (`swarm_relnav.laser.segment.section_width_m`) and the
-   contact tests: free-standing (`swarm_relnav.laser.segment.free_standing`)
+6. UAV likeness (`swarm_relnav.laser.segment.classify_groups`): the solid
+   test and, unless a UAV's state puts the candidate there, the chord test
+   against the UAV's cut by the scan plane (bounded below by its least width,
+   above by its span), the convex test and the contact tests: free-standing
    and height (no hit lower than ``min_height_m`` above the known ground);
 7. M-of-N confirmation (`swarm_relnav.laser.confirm`);
 8. association with the UAVs (`swarm_relnav.laser.associate`): a fix only
@@ -107,7 +106,8 @@ class DetectorConfig:
     background_sigma_k : the static-scene model (module `background`).
     absorb_s : time (s) after which a still object joins the background and gone
         background leaves it.
-    chord_min_fraction : share of the UAV's least cut width a chord must reach.
+    chord_min_fraction : share of the UAV's least cut width a chord must reach (its span
+        bounds it from above).
     see_through_max_rays : longest run of adjacent rays inside a candidate that may
         return from behind it (random readings); a longer run makes it hollow.
     min_height_m : least height (m) above the known ground of a UAV's hits.

@@ -27,6 +27,16 @@ spacing each). In a horizontal plane a 0.6 × 0.6 × 0.25 m UAV cuts a
 0.6 m square, so a 7–20 cm leg cannot pass; in a vertical plane seen at
 low elevation the cut is only the UAV's 0.25 m height.
 
+The chord is bounded from above too: no two points of the cut lie farther
+apart than its diameter (`section_span_m`, the largest over the yaws: the
+0.6 m square's 0.849 m diagonal in a level plane).
+
+The convex test (`behind_chord`): the cut of a cuboid is convex, so the hits
+on its near side bulge towards the scanner and none lies behind the straight
+chord joining the end hits (beyond the range noise; one may: a random
+reading). A leg seen behind another leg, joined to it as one segment, lies
+behind that chord.
+
 The free-standing test (`free_standing`): a flying UAV touches nothing, so
 beyond each end of its segment the scene is farther (what is behind it),
 nearer (what hides part of it) or absent; a return just outside an end at
