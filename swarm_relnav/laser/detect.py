@@ -270,23 +270,61 @@ def _object_returns(ranges_m: np.ndarray, foreground: np.ndarray, range_lim_m: f
 
 
 @kernel
-def _protected_rays(ranges_m: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
-                    p_s_n: np.ndarray, uav_p_n: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
-    """Rays (R,) whose return lies within ``radius_m[j]`` of UAV ``j`` at ``uav_p_n[j]`` (n)."""
-    out = np.zeros(ranges_m.size, dtype=np.bool_)
-    for i in range(ranges_m.size):
+def _gates_and_rays(ranges_m: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
+                    p_s_n: np.ndarray, p0_n: np.ndarray, v_n: np.ndarray, t0_s: np.ndarray,
+                    t_s: float, radius_m: np.ndarray,
+                    with_rays: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Gate centres (U, 3) in n and, if ``with_rays``, the rays (R,) whose return lies in a gate.
+
+    Centre ``j`` is UAV ``j``'s broadcast ``p0_n[j]`` carried to ``t_s`` with
+    ``v_n[j]`` from ``t0_s[j]``; a return lies in gate ``j`` within
+    ``radius_m[j]`` of it. Only a return whose range lies within the radius of
+    the centre's distance from the scanner can; the others are not placed in n.
+    """
+    n_uav = p0_n.shape[0]
+    centres = _carried(p0_n, v_n, t0_s, t_s)
+    out = np.zeros(ranges_m.size if with_rays else 0, dtype=np.bool_)
+    dist_m = np.empty(n_uav)
+    for j in range(n_uav):
+        dist_m[j] = math.sqrt((centres[j, 0] - p_s_n[0]) ** 2 + (centres[j, 1] - p_s_n[1]) ** 2
+                              + (centres[j, 2] - p_s_n[2]) ** 2)
+    for i in range(out.size):
         r = ranges_m[i]
-        if not r < math.inf:                      # NaN or inf: no return
+        near = False
+        for j in range(n_uav):
+            if abs(r - dist_m[j]) <= radius_m[j]:             # NaN compares False
+                near = True
+        if not near:
             continue
         d0, d1, d2 = r * dirs_s[i, 0], r * dirs_s[i, 1], r * dirs_s[i, 2]
         x0 = p_s_n[0] + C_ns[0, 0] * d0 + C_ns[0, 1] * d1 + C_ns[0, 2] * d2
         x1 = p_s_n[1] + C_ns[1, 0] * d0 + C_ns[1, 1] * d1 + C_ns[1, 2] * d2
         x2 = p_s_n[2] + C_ns[2, 0] * d0 + C_ns[2, 1] * d1 + C_ns[2, 2] * d2
-        for j in range(uav_p_n.shape[0]):
-            e0, e1, e2 = x0 - uav_p_n[j, 0], x1 - uav_p_n[j, 1], x2 - uav_p_n[j, 2]
+        for j in range(n_uav):
+            e0, e1, e2 = x0 - centres[j, 0], x1 - centres[j, 1], x2 - centres[j, 2]
             if e0 * e0 + e1 * e1 + e2 * e2 <= radius_m[j] * radius_m[j]:
                 out[i] = True
                 break
+    return centres, out
+
+
+@kernel
+def _range_sigma(ranges_m: np.ndarray, switch_m: float, near_m: float,
+                 far_m: float) -> np.ndarray:
+    """``near_m`` where ``ranges_m`` (R,) ≤ ``switch_m``, else ``far_m`` (NaN included)."""
+    out = np.empty(ranges_m.size)
+    for i in range(ranges_m.size):
+        out[i] = near_m if ranges_m[i] <= switch_m else far_m
+    return out
+
+
+@kernel
+def _carried(p_n: np.ndarray, v_n: np.ndarray, t_s: np.ndarray, to_t_s: float) -> np.ndarray:
+    """Positions (U, 3) ``p_n + v_n (to_t_s − t_s)``: each UAV's broadcast carried in time."""
+    out = np.empty_like(p_n)
+    for j in range(p_n.shape[0]):
+        for a in range(3):
+            out[j, a] = p_n[j, a] + v_n[j, a] * (to_t_s - t_s[j])
     return out
 
 
@@ -345,15 +383,12 @@ class LaserDetector:
         self._stack_key: tuple[int, ...] | None = None
         self._stack_states: list[NavState] = []
         self._stack: tuple[np.ndarray, ...] = ()
+        self._stack_C_nb: dict[int, np.ndarray] = {}
         self._seq = 0
         self._cand_rows: list[tuple] = []       # (t_s, range_m, bearing_rad, size_m, n_rays)
         self._verdicts: list[str] = []
         self._scan_no = 0
         self._sigma_theta = geometry.dtheta_rad / math.sqrt(12.0)
-
-    def sigma_r_m(self, ranges_m: np.ndarray) -> np.ndarray:
-        c = self.config
-        return np.where(ranges_m <= c.sigma_switch_m, c.sigma_near_m, c.sigma_far_m)
 
     # -- helpers -------------------------------------------------------------------
     def _stationary(self, pose: ObserverPose) -> bool:
@@ -378,8 +413,11 @@ class LaserDetector:
 
     def _stacked(self, states: list[NavState]) -> tuple[np.ndarray, ...]:
         """Positions (U, 3), velocities (U, 3), times (U,), floored covariances (U, 3, 3)
-        and gate radii (U,) m (`_gates`) of the UAV states; kept while the same state
-        objects come back (they change at their 10 Hz broadcast rate, scans come at 40 Hz)."""
+        and gate radii (U,) m of the UAV states; kept while the same state objects come
+        back (they change at their 10 Hz broadcast rate, scans come at 40 Hz). A UAV's gate,
+        where its returns may lie, is the ball about its broadcast position carried to the
+        scan time (`_gates_and_rays`) whose radius is the cuboid's half diagonal plus
+        √gate_chi2 times the largest (floored) σ of the UAV's position."""
         # Only NavStates are immutable (read-only arrays); anything else is restacked.
         key = tuple(map(id, states)) if all(type(s) is NavState for s in states) else None
         if key is None or self._stack_key != key:
@@ -393,7 +431,16 @@ class LaserDetector:
                            np.array([s.t for s in states], dtype=float), cov, radius)
             # The states themselves are kept too: an id is unique only while its object lives.
             self._stack_key, self._stack_states = key, list(states)
+            self._stack_C_nb = {}
         return self._stack
+
+    def _attitude(self, state: NavState) -> np.ndarray:
+        """C_nb (3, 3) of a UAV state, kept with the stacked states (`_stacked`)."""
+        key = id(state)
+        C_nb = self._stack_C_nb.get(key)
+        if C_nb is None:
+            C_nb = self._stack_C_nb[key] = quat_to_dcm(np.asarray(state.q_nb, float))
+        return C_nb
 
     def _states(self, uav_states: Sequence[NavState]) -> list[NavState]:
         good = []
@@ -433,13 +480,17 @@ class LaserDetector:
         self._verdicts: list[str] = []
         states = self._states(uav_states)
         r = scan.ranges_m
-        sigma_r = self.sigma_r_m(r)
+        sigma_r = _range_sigma(r, cfg.sigma_switch_m, cfg.sigma_near_m, cfg.sigma_far_m)
         fg = self._all_rays
         C_ns, p_s_n = pose.scanner_pose(self.mount)
-        gates = self._gates(scan.t_s, states)
-        if cfg.background and self._stationary(pose):
-            protect = None if gates is None else _protected_rays(
-                r, geom.dirs_s, C_ns, p_s_n, *gates)
+        still = cfg.background and self._stationary(pose)
+        gates, protect = None, None
+        if states:
+            p0, v, t0, _, radius = self._stacked(states)
+            centres, rays_in = _gates_and_rays(r, geom.dirs_s, C_ns, p_s_n, p0, v, t0,
+                                               float(scan.t_s), radius, still)
+            gates, protect = (centres, radius), (rays_in if still else None)
+        if still:
             fg = self._background.foreground(r, pose.phi_s_rad, cfg.background_sigma_k * sigma_r,
                                              scan.t_s, protect)
             if fg is None:
@@ -472,18 +523,6 @@ class LaserDetector:
         if not confirmed:
             return []
         return self._fixes(scan, pose, C_ns, p_s_n, confirmed, states, r, sigma_r)
-
-    def _gates(self, t_s: float, states: list[NavState]) -> tuple[np.ndarray, ...] | None:
-        """Where each UAV's returns may lie at ``t_s``: centres (U, 3) in n and radii (U,) m.
-
-        The centre is the broadcast position carried to ``t_s``; the radius the
-        cuboid's half diagonal plus √gate_chi2 times the largest (floored) σ of
-        the UAV's position. None without UAV states.
-        """
-        if not states:
-            return None
-        p0, v, t0, _, radius = self._stacked(states)
-        return p0 + v * (t_s - t0)[:, None], radius
 
     def _set_verdict(self, k: int, verdict: str) -> None:
         """Record ``verdict`` for candidate ``k`` of this scan."""
@@ -546,7 +585,7 @@ class LaserDetector:
         det_cov = np.array([c.cov_n for c in chain])
         t_mid = sum(times) / len(times)               # all hits of one scan: within 25 ms
         p0, v, t0, uav_cov, _ = self._stacked(states)
-        uav_p = p0 + v * (t_mid - t0)[:, None]
+        uav_p = _carried(p0, v, t0, float(t_mid))
         match = associate(det_p, det_cov, uav_p, uav_cov, cfg.gate_chi2, cfg.ambiguity_chi2)
         fixes = []
         for (rays, cen, track, k), t_fix, geo, j in zip(confirmed, times, chain, match,
@@ -557,7 +596,7 @@ class LaserDetector:
             self._set_verdict(k, "fix")
             target = UNKNOWN if j < 0 else states[j].src
             if j >= 0 and cfg.centre == "model":
-                C_sb = C_ns.T @ quat_to_dcm(np.asarray(states[j].q_nb, float))
+                C_sb = C_ns.T @ self._attitude(states[j])
                 d_m = float(C_ns[:, 2] @ (uav_p[j] - p_s_n))
                 across = support_half_m(C_sb, self._half) / math.sqrt(3.0)
                 est = model_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],

@@ -529,6 +529,32 @@ def _likeness(ranges_m: np.ndarray, idx: np.ndarray, g_start: np.ndarray, g_stop
     return verdict, stats
 
 
+_CLASSIFY_NDIMS = (1, 1, 2, 1, 1, 2, 2, 1, 2, 1, 1)
+_CLASSIFY_NEEDS = ("classify_groups: ndarrays ranges_m, sigma_r_m, theta_rad (R,), cos_sin "
+                   "(2, R), dirs_s (R, 3), increasing int64 ray indices idx in 0..R-1, C_ns "
+                   "(3, 3), p_s_n (3,), half_m (3,) and gates (U, 3), (U,) needed")
+
+
+@kernel
+def _fits(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray, sigma_r_m: np.ndarray,
+          theta_rad: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray, p_s_n: np.ndarray,
+          gate_p_n: np.ndarray, gate_r_m: np.ndarray, half_m: np.ndarray) -> bool:
+    """True if the arrays of `classify_groups` have its shapes and ``idx`` increases in 0..R-1."""
+    n = ranges_m.size
+    if not (sigma_r_m.size == n and theta_rad.size == n and cos_sin.shape[0] == 2
+            and cos_sin.shape[1] == n and dirs_s.shape[0] == n and dirs_s.shape[1] == 3
+            and C_ns.shape[0] == 3 and C_ns.shape[1] == 3 and p_s_n.size == 3
+            and half_m.size == 3 and gate_p_n.shape[0] == gate_r_m.size
+            and gate_p_n.shape[1] == 3):
+        return False
+    last = -1
+    for i in idx:
+        if i <= last or i >= n:
+            return False
+        last = i
+    return True
+
+
 @kernel
 def _classify_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
                      sigma_r_m: np.ndarray, dtheta_rad: float, lambda_rad: float,
@@ -540,6 +566,10 @@ def _classify_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
                      margin_m: float, ground_d_m: float, min_height_m: float,
                      signs: np.ndarray, edges: np.ndarray) -> tuple:
     """`classify_groups`: `_candidate_groups`, then `_likeness` on its groups."""
+    if not _fits(ranges_m, idx, cos_sin, sigma_r_m, theta_rad, dirs_s, C_ns, p_s_n, gate_p_n,
+                 gate_r_m, half_m):
+        none = np.empty(0, dtype=np.int64)
+        return idx, none, none, none, np.empty((0, 3)), -1
     idx, g_start, g_stop, size_verdict, n_segments = _candidate_groups(
         ranges_m, idx, cos_sin, sigma_r_m, dtheta_rad, lambda_rad, max_gap_rays, merge_gap_rays,
         limit_m, smallest_edge_m, fraction, floor_rays)
@@ -582,25 +612,22 @@ def classify_groups(ranges_m: np.ndarray, idx: np.ndarray, cos_sin: np.ndarray,
     `LIKE_HEIGHT` (module docstring), and ``stats`` (G, 3) each group's mean range (m),
     mean ray angle (rad) and end-to-end size (m).
     """
-    n = np.shape(ranges_m)[0] if np.ndim(ranges_m) == 1 else -1
-    arrays = (ranges_m, idx, cos_sin, sigma_r_m, theta_rad, dirs_s, C_ns, p_s_n, gate_p_n,
-              gate_r_m, half_m)
-    # Shapes and index bounds keep the compiled pass inside its arrays (it does not check).
-    if (n < 0 or not all(type(x) is np.ndarray for x in arrays) or idx.dtype != np.int64
-            or sigma_r_m.shape != (n,) or cos_sin.shape != (2, n) or idx.ndim != 1
-            or theta_rad.shape != (n,) or dirs_s.shape != (n, 3) or C_ns.shape != (3, 3)
-            or p_s_n.shape != (3,) or half_m.shape != (3,)
-            or gate_p_n.shape != (gate_r_m.size, 3)
-            or (idx.size and not 0 <= idx[0] and idx[-1] < n)
-            or (idx.size > 1 and np.diff(idx).min() < 1)):
-        raise InputError("classify_groups: ndarrays ranges_m, sigma_r_m, theta_rad (R,), "
-                         "cos_sin (2, R), dirs_s (R, 3), increasing int64 ray indices idx in "
-                         "0..R-1, C_ns (3, 3), p_s_n (3,), half_m (3,) and gates (U, 3), (U,) "
-                         "needed")
-    return _classify_groups(ranges_m, idx, cos_sin, sigma_r_m, float(dtheta_rad),
-                            float(lambda_rad), int(max_gap_rays), int(merge_gap_rays),
-                            float(limit_m), float(smallest_edge_m), float(fraction),
-                            int(floor_rays), theta_rad, dirs_s, C_ns, p_s_n, gate_p_n, gate_r_m,
-                            half_m, float(chord_min_fraction), int(see_through_max),
-                            float(margin_m), float(ground_d_m), float(min_height_m), _BOX_SIGNS,
-                            _BOX_EDGES)
+    # Shapes and index bounds keep the compiled pass inside its arrays: the pass checks them
+    # first (`_fits`) and returns no groups and n_segments = -1 when they do not fit.
+    try:
+        ndims = (ranges_m.ndim, idx.ndim, cos_sin.ndim, sigma_r_m.ndim, theta_rad.ndim,
+                 dirs_s.ndim, C_ns.ndim, p_s_n.ndim, gate_p_n.ndim, gate_r_m.ndim, half_m.ndim)
+    except AttributeError:
+        raise InputError(_CLASSIFY_NEEDS) from None
+    if ndims != _CLASSIFY_NDIMS or idx.dtype != np.int64:
+        raise InputError(_CLASSIFY_NEEDS)
+    out = _classify_groups(ranges_m, idx, cos_sin, sigma_r_m, float(dtheta_rad),
+                           float(lambda_rad), int(max_gap_rays), int(merge_gap_rays),
+                           float(limit_m), float(smallest_edge_m), float(fraction),
+                           int(floor_rays), theta_rad, dirs_s, C_ns, p_s_n, gate_p_n, gate_r_m,
+                           half_m, float(chord_min_fraction), int(see_through_max),
+                           float(margin_m), float(ground_d_m), float(min_height_m), _BOX_SIGNS,
+                           _BOX_EDGES)
+    if out[-1] < 0:
+        raise InputError(_CLASSIFY_NEEDS)
+    return out
