@@ -82,7 +82,7 @@ def test_public_kernels_refuse_mismatched_arrays_instead_of_reading_past_them():
     from swarm_relnav.laser.associate import associate
     from swarm_relnav.laser.background import BackgroundModel
     from swarm_relnav.laser.centre import centroid_centre, model_centre
-    from swarm_relnav.laser.segment import candidate_groups, segment
+    from swarm_relnav.laser.segment import candidate_groups, classify_groups, segment
 
     r = np.full(100, 5.0)
     bg = BackgroundModel(100, learn_scans=1)
@@ -102,6 +102,20 @@ def test_public_kernels_refuse_mismatched_arrays_instead_of_reading_past_them():
     with pytest.raises(InputError, match="0..R-1"):
         candidate_groups(r, np.array([5, 100]), np.zeros((2, 100)), np.full(100, 0.03), 0.01,
                          0.17, 1, 4, 1.0, 0.25, 0.5, 2)
+    theta = np.linspace(0.0, 1.0, 100)
+    dirs = np.stack([np.cos(theta), np.sin(theta), np.zeros(100)], axis=1)
+    cos_sin = dirs[:, :2].T.copy()
+    rest = (0.01, 0.17, 1, 4, 1.0, 0.25, 0.5, 2)
+    like = (np.eye(3), np.zeros(3), np.empty((0, 3)), np.empty(0), np.array([0.3, 0.3, 0.125]),
+            0.7, 3, 0.15, np.nan, 0.5)
+    ok = classify_groups(r, np.arange(100), cos_sin, np.full(100, 0.03), *rest, theta, dirs,
+                         *like)
+    assert ok[-1] >= 1 and ok[3].tolist() == [2]                       # one wall, too long
+    for bad_idx, bad_theta in ((np.array([5, 100]), theta), (np.array([7, 5]), theta),
+                               (np.arange(100), theta[:40]), ([1, 2], theta)):
+        with pytest.raises(InputError, match="classify_groups"):
+            classify_groups(r, bad_idx, cos_sin, np.full(100, 0.03), *rest, bad_theta, dirs,
+                            *like)
     with pytest.raises(InputError, match="ambiguity_chi2"):
         DetectorConfig(ambiguity_chi2=-1.0)
 
