@@ -460,7 +460,7 @@ def behind_chord(ranges_m: np.ndarray, cos_sin: np.ndarray, rays: np.ndarray,
 
 
 LIKE_OK, LIKE_HOLLOW, LIKE_CHORD, LIKE_CONCAVE, LIKE_ATTACHED, LIKE_HEIGHT = 0, 3, 4, 5, 6, 7
-"""Verdicts of `likeness` beyond the size verdicts (`GROUP_OK` = `LIKE_OK`, 1, 2)."""
+"""Verdicts of `classify_groups` beyond the size verdicts (`GROUP_OK` = `LIKE_OK`, 1, 2)."""
 
 
 @kernel
@@ -471,7 +471,10 @@ def _likeness(ranges_m: np.ndarray, idx: np.ndarray, g_start: np.ndarray, g_stop
               chord_min_fraction: float, see_through_max: int, reach_rays: int,
               margin_m: float, ground_d_m: float, min_height_m: float, signs: np.ndarray,
               edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`likeness`."""
+    """Verdicts (G,) and ``(mean range, mean ray angle, size)`` (G, 3) of the groups
+    ``idx[g_start[k]:g_stop[k]]`` (`classify_groups`): a group that passed the size tests
+    (``size_verdict`` 0) gets the solid test and, outside the gates, the chord, convex,
+    free-standing and height tests, in that order (module docstring)."""
     n_g = g_start.size
     verdict = np.empty(n_g, dtype=np.int64)
     stats = np.empty((n_g, 3))
