@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from swarm_relnav.errors import InputError
-from swarm_relnav.laser.associate import associate
+from swarm_relnav.laser.associate import AMBIGUOUS, NO_MATCH, associate
 from swarm_relnav.laser.background import BackgroundModel
 from swarm_relnav.laser.confirm import Confirmer
 from swarm_relnav.laser.segment import min_rays, segment
@@ -67,11 +67,20 @@ def test_association_gate_assignment_and_ambiguity():
     assert associate(dets, cov, uavs, ucov, 11.34, 4.0) == [1, 0]
     # d² = 0.6² / 0.05 = 7.2 < 11.34 would pass; 0.9² / 0.05 = 16.2 is gated out.
     assert associate(dets[:1], cov[:1], np.array([[0.6, 0, 0]]), ucov[:1], 11.34, 4.0) == [0]
-    assert associate(dets[:1], cov[:1], np.array([[0.9, 0, 0]]), ucov[:1], 11.34, 4.0) == [-1]
-    # Two UAVs almost equally close: ambiguous, unknown.
+    assert associate(dets[:1], cov[:1], np.array([[0.9, 0, 0]]), ucov[:1], 11.34,
+                     4.0) == [NO_MATCH]
+    # Two UAVs almost equally close: ambiguous (a fix to "unknown").
     twins = np.array([[0.1, 0, 0], [-0.12, 0, 0]])
-    assert associate(dets[:1], cov[:1], twins, ucov[:2], 11.34, 4.0) == [-1]
-    assert associate(dets, cov, np.empty((0, 3)), np.empty((0, 3, 3)), 11.34, 4.0) == [-1, -1]
+    assert associate(dets[:1], cov[:1], twins, ucov[:2], 11.34, 4.0) == [AMBIGUOUS]
+    # Two detections almost equally close to one UAV: neither is explained.
+    pair = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    assert associate(pair, cov, uavs[1:2], ucov[:1], 11.34, 4.0) == [NO_MATCH, NO_MATCH]
+    assert associate(dets, cov, np.empty((0, 3)), np.empty((0, 3, 3)), 11.34,
+                     4.0) == [NO_MATCH, NO_MATCH]
+    # The gate grows with the UAV's σ: 3 m off is out at σ 0.2 m, in at σ 2 m (drift).
+    off = np.array([[3.0, 0.0, 0.0]])
+    assert associate(dets[:1], cov[:1], off, ucov[:1], 11.34, 4.0) == [NO_MATCH]
+    assert associate(dets[:1], cov[:1], off, np.array([4.0 * I3]), 11.34, 4.0) == [0]
 
 
 def test_background_learns_rejects_and_follows_changes():
@@ -93,9 +102,114 @@ def test_background_learns_rejects_and_follows_changes():
     for _ in range(5):
         bg.foreground(np.where(np.arange(12) < 4, 4.05, static), 2 * np.pi / 8, k_sigma)
     np.testing.assert_array_equal(np.flatnonzero(bg.foreground(now, 0.0, k_sigma)), [5])
-    # The rock at rays 8..11 went away: after learn_scans farther readings it is re-seeded.
-    gone = np.where(np.arange(12) >= 8, 25.0, static)
-    for _ in range(5):
-        bg.foreground(gone, 0.0, k_sigma)
-    assert not bg.foreground(gone, 0.0, k_sigma).any()
     assert bg.bin_of(-0.1) == 7 and bg.bin_of(2 * np.pi + 0.1) == 0
+
+
+def test_background_absorbs_a_still_object_after_absorb_s_unless_protected():
+    bg = BackgroundModel(n_rays=12, n_bins=1, learn_scans=2, alpha=0.0, margin_m=0.1,
+                         absorb_s=2.0)
+    wall = np.full(12, 8.0)
+    k_sigma = np.full(12, 0.05)
+    for t in (0.0, 0.025):
+        assert bg.foreground(wall, 0.0, k_sigma, t_s=t) is None
+    chair = np.where(np.arange(12) < 4, 3.0, wall)                 # put down at t = 1 s
+    guard = np.arange(12) >= 8                                     # a UAV hovers at rays 8..11
+    now = np.where(guard, 5.0, chair)
+    seen = {}
+    for k in range(200):                                           # 5 s at 40 Hz
+        t = 1.0 + 0.025 * k
+        jitter = 0.02 * np.sin(k)                                  # it sways, within the margin
+        seen[round(t, 3)] = bg.foreground(now + jitter, 0.0, k_sigma, t_s=t, protect=guard)
+    assert seen[2.975][:4].all()                                   # 1.975 s still: foreground
+    assert not seen[3.0][:4].any() and not seen[5.975][:4].any()   # 2 s: background
+    assert all(fg[8:].all() for fg in seen.values())               # the UAV never absorbed
+    assert not any(fg[4:8].any() for fg in seen.values())          # the wall stays background
+    # The chair is taken away: 2 s later the wall is the background again.
+    for k in range(100):
+        fg = bg.foreground(wall, 0.0, k_sigma, t_s=6.0 + 0.025 * k)
+    probe = np.where(np.arange(12) < 4, 5.0, wall)                 # someone at 5 m
+    assert bg.foreground(probe, 0.0, k_sigma, t_s=8.6)[:4].all()
+    assert not fg.any()
+
+
+def test_background_never_learns_a_protected_ray_while_learning():
+    bg = BackgroundModel(n_rays=6, n_bins=1, learn_scans=3, margin_m=0.1)
+    scan = np.array([4.0, 4.0, 2.0, 2.0, 4.0, 4.0])                # UAV at rays 2, 3
+    guard = np.array([False, False, True, True, False, False])
+    for k in range(3):
+        bg.foreground(scan, 0.0, np.full(6, 0.05), t_s=0.025 * k, protect=guard)
+    np.testing.assert_array_equal(bg.foreground(scan, 0.0, np.full(6, 0.05), t_s=0.1,
+                                                protect=guard), guard)
+    with pytest.raises(InputError, match="protect"):
+        bg.foreground(scan, 0.0, np.full(6, 0.05), protect=guard[:5])
+    with pytest.raises(InputError, match="absorb_s"):
+        BackgroundModel(6, absorb_s=0.0)
+
+
+def test_section_width_is_the_uav_cut_across_the_line_of_sight():
+    from swarm_relnav.fix import ObserverPose
+    from swarm_relnav.laser.mount import TurretMount
+    from swarm_relnav.laser.segment import section_width_m
+
+    half = np.array([0.3, 0.3, 0.125])
+    # Level plane: a level 0.6 m square, a (|cos δ| + |sin δ|) wide at δ off its edge; 12
+    # yaws of 15° come within δ = 7.5° of the edge at any bearing.
+    d = np.radians(7.5)
+    for bearing in (0.0, 0.3, 1.0, 2.5):
+        assert 0.6 - 1e-9 <= section_width_m(np.eye(3), bearing, half) <= 0.6 * (
+            np.cos(d) + np.sin(d)) + 1e-9
+    assert section_width_m(np.eye(3), 0.0, half) == pytest.approx(0.6, rel=1e-9)
+    # Vertical plane: seen at elevation e the 0.6 × 0.25 rectangle is 0.6 sin e + 0.25 cos e.
+    C_ns, _ = ObserverPose(np.zeros(3), np.eye(3)).scanner_pose(TurretMount())
+    for e in (0.0, 20.0, 45.0, 90.0):
+        w = 0.6 * np.sin(np.radians(e)) + 0.25 * np.cos(np.radians(e))
+        assert section_width_m(C_ns, np.radians(e), half) == pytest.approx(w, rel=1e-9)
+    with pytest.raises(InputError, match="half_m"):
+        section_width_m(np.eye(3), 0.0, half[:2])
+
+
+def test_free_standing_and_see_through():
+    from swarm_relnav.laser.segment import free_standing, see_through_rays
+
+    r = np.array([9.0, np.nan, 3.0, 3.0, 3.0, 3.0, np.nan, np.nan, 8.0])
+    assert free_standing(r, 2, 5, 3, 0.15)                      # room behind, a dropout
+    r_wall = r.copy()
+    r_wall[1] = 3.05                                            # the surface goes on
+    assert not free_standing(r_wall, 2, 5, 3, 0.15)
+    assert free_standing(r_wall, 2, 5, 0, 0.15)                 # looked no farther than the end
+    legs = np.array([3.0, 3.0, 6.0, 6.0, 6.0, 3.0, 3.0])
+    assert see_through_rays(legs, 0, 6, 3.15) == 3
+    one_random = np.array([3.0, 3.0, 25.0, 3.0, np.nan, 3.0, 3.0])
+    assert see_through_rays(one_random, 0, 6, 3.15) == 1
+    with pytest.raises(InputError, match="first <= last"):
+        see_through_rays(legs, 5, 2, 3.0)
+    with pytest.raises(InputError, match="first <= last"):
+        free_standing(legs, 0, 7, 1, 0.1)
+
+
+def test_section_span_bounds_the_cut_from_above():
+    from swarm_relnav.fix import ObserverPose
+    from swarm_relnav.laser.mount import TurretMount
+    from swarm_relnav.laser.segment import section_span_m
+
+    half = np.array([0.3, 0.3, 0.125])
+    # Level plane: the 0.6 m square's diagonal; vertical plane: 0.85 m × 0.25 m at 45° yaw.
+    assert section_span_m(np.eye(3), half) == pytest.approx(0.6 * np.sqrt(2.0), rel=1e-9)
+    C_ns, _ = ObserverPose(np.zeros(3), np.eye(3)).scanner_pose(TurretMount())
+    assert section_span_m(C_ns, half) == pytest.approx(np.hypot(0.6 * np.sqrt(2.0), 0.25),
+                                                       rel=1e-9)
+
+
+def test_behind_chord_finds_a_leg_behind_a_leg_not_a_box_corner():
+    from swarm_relnav.laser.segment import behind_chord
+
+    theta = np.radians(np.arange(40) * 0.35)
+    cos_sin = np.array([np.cos(theta), np.sin(theta)])
+    # A box corner seen from outside bulges towards the scanner: nothing behind the chord.
+    corner = 3.0 + 0.004 * np.abs(np.arange(40) - 20.0)
+    assert behind_chord(corner, cos_sin, np.arange(40), 0.09) == 0
+    # A leg at 3 m, then the other 0.4 m behind it: the rear leg lies behind the chord.
+    legs = np.where(np.arange(40) < 20, 3.0, 3.4)
+    assert behind_chord(legs, cos_sin, np.arange(40), 0.09) >= 5
+    with pytest.raises(InputError, match=">= 2 rays"):
+        behind_chord(legs, cos_sin, np.array([3]), 0.09)

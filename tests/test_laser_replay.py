@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,6 +63,7 @@ def test_bag_statistics(tmp_path, capsys):
     (lambda d: _bag(d / "bag"), ["bag", "--topic", "/lidar"], "no LaserScan topic '/lidar'"),
     (lambda d: _bag(d / "bag", ranges_len=7), ["bag"], "LaserScan has 7 ranges"),
     (lambda d: None, ["absent.scip"], "no such file"),
+    (lambda d: None, ["absent.bag", "--height", "-1"], "argument --height: must lie in"),
     (lambda d: (d / "x.scip").write_bytes(_scip_capture()), ["x.scip", "--topic", "/s"],
      "--topic applies to bags only"),
 ])
@@ -93,19 +95,65 @@ def _simulated_capture(n_learn=22, n_cross=8) -> bytes:
     return b"".join(out)
 
 
-def test_replay_detects_a_uav_in_a_recording(tmp_path, capsys):
+def test_replay_reports_a_uav_as_candidates_and_fixes_it_only_when_asked(tmp_path, capsys):
     capture = tmp_path / "uav.scip"
     capture.write_bytes(_simulated_capture())
-    assert main(["replay", str(capture), "--out", str(tmp_path / "out")]) == 0
-    with open(tmp_path / "out" / "detections.csv", encoding="utf-8") as fh:
-        dets = list(csv.DictReader(fh))
-    assert len(dets) >= 2
-    for d in dets:
+    assert main(["replay", str(capture), "--out", str(tmp_path / "plain")]) == 0
+    out = capsys.readouterr().out
+    assert "30 scans from" in out and "unassociated 2], 0 fixes" in out
+    assert _rows(tmp_path / "plain" / "fixes.csv") == []
+    assert main(["replay", str(capture), "--publish-unassociated",
+                 "--out", str(tmp_path / "out")]) == 0
+    assert "2 fixes (0.067 per scan)" in capsys.readouterr().out
+    fixes = _rows(tmp_path / "out" / "fixes.csv")
+    assert len(fixes) == 2
+    for d in fixes:
         assert float(d["range_m"]) == pytest.approx(np.hypot(6.0, 1.0), abs=0.4)
         assert float(d["bearing_deg"]) == pytest.approx(np.degrees(np.arctan2(-1, 6)), abs=3)
-        assert 0.3 <= float(d["size_m"]) <= 0.9
         assert d["target"] == "unknown" and d["method"] == "centroid"
-    assert "detections" in capsys.readouterr().out
+    cands = _rows(tmp_path / "out" / "candidates.csv")
+    assert [c["verdict"] for c in cands] == ["unconfirmed", "fix", "fix"]
+    assert [c["scan"] for c in cands] == ["24", "25", "26"]
+    for c in cands:
+        assert 0.3 <= float(c["size_m"]) <= 0.9 and int(c["rays"]) >= 5
+        assert float(c["range_m"]) == pytest.approx(np.hypot(6.0, 1.0), abs=0.4)
+    scans = _rows(tmp_path / "out" / "scans.csv")
+    assert [s["candidates"] for s in scans[24:27]] == ["1", "1", "1"]
+    assert sum(int(s["fixes"]) for s in scans) == 2
+
+
+def _rows(path):
+    with open(path, encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_bad_message_deep_in_a_bag_keeps_every_row_before_it(tmp_path, capsys):
+    """Message 3 of 5 has 7 ranges for 11 angles: one line naming it, rows 0..2 kept."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    T = store.types
+    with Writer(tmp_path / "bag", version=9) as w:
+        conn = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=store)
+        for k in range(5):
+            msg = T["sensor_msgs/msg/LaserScan"](
+                header=T["std_msgs/msg/Header"](
+                    stamp=T["builtin_interfaces/msg/Time"](sec=5 + k, nanosec=0),
+                    frame_id="laser"),
+                angle_min=-0.5, angle_max=0.5, angle_increment=0.1, time_increment=0.0,
+                scan_time=0.025, range_min=0.1, range_max=30.0,
+                ranges=np.full(7 if k == 3 else 11, 3.0, dtype=np.float32),
+                intensities=np.zeros(0, dtype=np.float32))
+            w.write(conn, (5 + k) * 10**9, store.serialize_cdr(msg, conn.msgtype))
+    assert main(["replay", str(tmp_path / "bag"), "--out", str(tmp_path / "out")]) == 2
+    cap = capsys.readouterr()
+    assert "message 3" in cap.err and cap.err.count("\n") == 1
+    assert "3 scans from" in cap.out
+    assert [r["scan"] for r in _rows(tmp_path / "out" / "scans.csv")] == ["0", "1", "2"]
+    assert _rows(tmp_path / "out" / "candidates.csv") == []
+
+
+def test_a_missing_file_prints_no_table_header(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "absent.bag")]) == 2
+    assert capsys.readouterr().out == ""
 
 
 def test_replay_rejects_a_change_of_ray_layout(tmp_path, capsys):
@@ -113,3 +161,43 @@ def test_replay_rejects_a_change_of_ray_layout(tmp_path, capsys):
     (tmp_path / "mixed.scip").write_bytes(mixed)
     assert main(["replay", str(tmp_path / "mixed.scip")]) == 2
     assert "scan 2 changes the ray layout" in capsys.readouterr().err
+
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bag, scans, max_fixes", [
+    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 17),
+    ("leg_tracker_negative_2_rear_scan.bag", 435, 1046),
+])
+def test_real_bags_without_a_uav_give_candidates_and_no_fix_with_a_known_ground(
+        tmp_path, capsys, bag, scans, max_fixes):
+    """Public bags, no UAV in view (tests/data/README.md), replayed with
+    --publish-unassociated so that the likeness tests alone stand between a leg and a fix:
+    with the ground unknown, at most the figures of docs/laser.md ("Real scans"); with the
+    scanner's height known (below min_height_m) none; without UAV states and without
+    --publish-unassociated none either."""
+    assert main(["replay", str(DATA / bag), "--out", str(tmp_path / "plain")]) == 0
+    assert _rows(tmp_path / "plain" / "fixes.csv") == []
+    cands = _rows(tmp_path / "plain" / "candidates.csv")
+    assert len(_rows(tmp_path / "plain" / "scans.csv")) == scans
+    assert {c["verdict"] for c in cands} <= {"rays", "extent", "chord", "hollow", "concave",
+                                             "attached", "unconfirmed", "unassociated"}
+    assert sum(c["verdict"] == "chord" for c in cands) > 1000     # legs are too narrow
+    assert sum(c["verdict"] == "concave" for c in cands) > 50     # a leg behind a leg
+    capsys.readouterr()
+    assert main(["replay", str(DATA / bag), "--publish-unassociated",
+                 "--out", str(tmp_path / "on")]) == 0
+    fixes = _rows(tmp_path / "on" / "fixes.csv")
+    assert 0 < len(fixes) <= max_fixes
+    assert f"{len(fixes)} fixes" in capsys.readouterr().out
+    assert [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")].count(
+        "fix") == len(fixes)
+    assert main(["replay", str(DATA / bag), "--publish-unassociated", "--height", "0.3",
+                 "--out", str(tmp_path / "ground")]) == 0
+    out = capsys.readouterr().out
+    assert ", 0 fixes (0.000 per scan)" in out
+    assert _rows(tmp_path / "ground" / "fixes.csv") == []
+    verdicts = [c["verdict"] for c in _rows(tmp_path / "ground" / "candidates.csv")]
+    assert len(verdicts) == len(cands) and verdicts.count("height") >= 72

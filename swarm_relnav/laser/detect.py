@@ -7,18 +7,31 @@ the UAVs' broadcast NavStates, and returns the relative fixes it confirms:
    range count as no return; a scan without returns only ages the tracks;
 2. background: while the UGV stands still, returns that belong to the
    learned static scene of the current turret-angle bin are dropped (no
-   detection while a bin is still learning); when the UGV moves the model
-   resets and the detector relies on 3.–4. alone;
+   detection while a bin is still learning); an object still for
+   ``absorb_s`` joins it, background gone for ``absorb_s`` leaves it, and
+   returns near a UAV's broadcast position are never absorbed
+   (`swarm_relnav.laser.background`); when the UGV moves the model resets
+   and the detector relies on 3.–6. alone;
 3. ground: returns within ``ground_tol_m`` of the known ground plane;
 4. known swarm members (other rovers, given as cuboids): returns inside them;
 5. segmentation (lone returns dropped, then segmented again so that a
    short reading inside a UAV does not split it) and the size tests
    (`swarm_relnav.laser.segment`);
-6. M-of-N confirmation (`swarm_relnav.laser.confirm`);
-7. association with the UAVs (`swarm_relnav.laser.associate`);
-8. centre estimate, ``model`` when the associated UAV's attitude is known,
+6. UAV likeness (`swarm_relnav.laser.segment.classify_groups`): the solid
+   test and, unless a UAV's state puts the candidate there, the chord test
+   against the UAV's cut by the scan plane (bounded below by its least width,
+   above by its span), the convex test and the contact tests: free-standing
+   and height (no hit lower than ``min_height_m`` above the known ground);
+7. M-of-N confirmation (`swarm_relnav.laser.confirm`);
+8. association with the UAVs (`swarm_relnav.laser.associate`): a fix only
+   for a detection a UAV explains (``unknown`` when two UAVs do); without
+   one, the candidate is reported, not fixed, unless ``publish_unassociated``;
+9. centre estimate, ``model`` when the associated UAV's attitude is known,
    else ``centroid`` (`swarm_relnav.laser.centre`);
-9. frame chain and covariance (`swarm_relnav.fix`) into a `RelativeFix`.
+10. frame chain and covariance (`swarm_relnav.fix`) into a `RelativeFix`.
+
+Every group the segmenter finds is recorded in ``last_candidates`` with the
+test that rejected it, or ``fix``.
 """
 
 from __future__ import annotations
@@ -35,21 +48,39 @@ from swarm_relnav.jit import kernel
 from swarm_relnav.rotation import quat_to_dcm
 from swarm_relnav.wire import NavState, RelativeFix
 
-from .associate import UNKNOWN, associate
+from .associate import AMBIGUOUS, UNKNOWN, associate
 from .background import BackgroundModel
 from .centre import centroid_centre, model_centre, support_half_m
 from .confirm import Confirmer
 from .geometry import ScanGeometry
 from .mount import TurretMount
 from .scan import LaserScan
-from .segment import candidate_groups
+from .segment import (
+    GROUP_TOO_FEW_RAYS,
+    GROUP_TOO_LONG,
+    LIKE_ATTACHED,
+    LIKE_CHORD,
+    LIKE_CONCAVE,
+    LIKE_HEIGHT,
+    LIKE_HOLLOW,
+    LIKE_OK,
+    classify_groups,
+)
 from .targets import UAV_SIZE_M, Cuboid
 
-__all__ = ["DetectorConfig", "DetectorStats", "LaserDetector"]
+__all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
+
+VERDICTS = ("rays", "extent", "hollow", "chord", "concave", "attached", "height",
+            "unconfirmed", "unassociated", "fix")
+"""What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
 _QUAT_TOL = 1e-6
 _AXES = np.arange(3)
 _NO_MEMBERS = (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
+_NO_GATES = (np.empty((0, 3)), np.empty(0))
+_VERDICT_OF = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent", LIKE_HOLLOW: "hollow",
+               LIKE_CHORD: "chord", LIKE_CONCAVE: "concave", LIKE_ATTACHED: "attached",
+               LIKE_HEIGHT: "height"}
 
 
 @dataclass(frozen=True)
@@ -73,6 +104,14 @@ class DetectorConfig:
     member_margin_m : inflation of known members' boxes.
     background, background_bins, learn_scans, background_alpha, background_margin_m,
     background_sigma_k : the static-scene model (module `background`).
+    absorb_s : time (s) after which a still object joins the background and gone
+        background leaves it.
+    chord_min_fraction : share of the UAV's least cut width a chord must reach (its span
+        bounds it from above).
+    see_through_max_rays : longest run of adjacent rays inside a candidate that may
+        return from behind it (random readings); a longer run makes it hollow.
+    min_height_m : least height (m) above the known ground of a UAV's hits.
+    publish_unassociated : fix (as ``unknown``) detections no UAV explains.
     moved_m, moved_rad : drift from the background's pose that resets it.
     still_step_m, still_step_rad : largest step between scans of a UGV standing still.
     """
@@ -110,17 +149,24 @@ class DetectorConfig:
     moved_rad: float = math.radians(0.5)
     still_step_m: float = 0.005
     still_step_rad: float = math.radians(0.1)
+    absorb_s: float = 2.0
+    chord_min_fraction: float = 0.7
+    see_through_max_rays: int = 3
+    min_height_m: float = 0.5
+    publish_unassociated: bool = False
 
     def __post_init__(self) -> None:
         if self.centre not in ("model", "centroid"):
             raise InputError(f"DetectorConfig.centre must be 'model' or 'centroid', "
                              f"got {self.centre!r}")
         for name in ("sigma_near_m", "sigma_far_m", "lambda_rad", "confirm_radius_m",
-                     "gate_chi2", "min_rays_fraction"):
+                     "gate_chi2", "min_rays_fraction", "absorb_s"):
             if not getattr(self, name) > 0.0:
                 raise InputError(f"DetectorConfig.{name} must be > 0")
-        if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0):
-            raise InputError("DetectorConfig.ambiguity_chi2 and state_min_std_m must be >= 0")
+        if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0
+                and self.chord_min_fraction >= 0.0 and self.min_height_m >= 0.0):
+            raise InputError("DetectorConfig.ambiguity_chi2, state_min_std_m, "
+                             "chord_min_fraction and min_height_m must be >= 0")
         if len(self.uav_size_m) != 3 or min(self.uav_size_m) <= 0.0:
             raise InputError("DetectorConfig.uav_size_m must be 3 positive lengths")
 
@@ -139,6 +185,26 @@ class DetectorStats:
     unknown_fixes: int = 0
     rejected_states: int = 0
     by_method: dict[str, int] = field(default_factory=dict)
+    by_verdict: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One group of returns the segmenter found in a scan, and what became of it.
+
+    t_s : time of its middle ray (s).
+    range_m, bearing_rad : mean range and mean ray angle in the scan plane (s frame).
+    size_m : distance between its end points (m).
+    n_rays : its returns.
+    verdict : one of `VERDICTS`.
+    """
+
+    t_s: float
+    range_m: float
+    bearing_rad: float
+    size_m: float
+    n_rays: int
+    verdict: str
 
 
 @kernel
@@ -203,6 +269,65 @@ def _object_returns(ranges_m: np.ndarray, foreground: np.ndarray, range_lim_m: f
     return idx[:n], n_fg
 
 
+@kernel
+def _gates_and_rays(ranges_m: np.ndarray, dirs_s: np.ndarray, C_ns: np.ndarray,
+                    p_s_n: np.ndarray, p0_n: np.ndarray, v_n: np.ndarray, t0_s: np.ndarray,
+                    t_s: float, radius_m: np.ndarray,
+                    with_rays: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Gate centres (U, 3) in n and, if ``with_rays``, the rays (R,) whose return lies in a gate.
+
+    Centre ``j`` is UAV ``j``'s broadcast ``p0_n[j]`` carried to ``t_s`` with
+    ``v_n[j]`` from ``t0_s[j]``; a return lies in gate ``j`` within
+    ``radius_m[j]`` of it. Only a return whose range lies within the radius of
+    the centre's distance from the scanner can; the others are not placed in n.
+    """
+    n_uav = p0_n.shape[0]
+    centres = _carried(p0_n, v_n, t0_s, t_s)
+    out = np.zeros(ranges_m.size if with_rays else 0, dtype=np.bool_)
+    dist_m = np.empty(n_uav)
+    for j in range(n_uav):
+        dist_m[j] = math.sqrt((centres[j, 0] - p_s_n[0]) ** 2 + (centres[j, 1] - p_s_n[1]) ** 2
+                              + (centres[j, 2] - p_s_n[2]) ** 2)
+    for i in range(out.size):
+        r = ranges_m[i]
+        near = False
+        for j in range(n_uav):
+            if abs(r - dist_m[j]) <= radius_m[j]:             # NaN compares False
+                near = True
+        if not near:
+            continue
+        d0, d1, d2 = r * dirs_s[i, 0], r * dirs_s[i, 1], r * dirs_s[i, 2]
+        x0 = p_s_n[0] + C_ns[0, 0] * d0 + C_ns[0, 1] * d1 + C_ns[0, 2] * d2
+        x1 = p_s_n[1] + C_ns[1, 0] * d0 + C_ns[1, 1] * d1 + C_ns[1, 2] * d2
+        x2 = p_s_n[2] + C_ns[2, 0] * d0 + C_ns[2, 1] * d1 + C_ns[2, 2] * d2
+        for j in range(n_uav):
+            e0, e1, e2 = x0 - centres[j, 0], x1 - centres[j, 1], x2 - centres[j, 2]
+            if e0 * e0 + e1 * e1 + e2 * e2 <= radius_m[j] * radius_m[j]:
+                out[i] = True
+                break
+    return centres, out
+
+
+@kernel
+def _range_sigma(ranges_m: np.ndarray, switch_m: float, near_m: float,
+                 far_m: float) -> np.ndarray:
+    """``near_m`` where ``ranges_m`` (R,) ≤ ``switch_m``, else ``far_m`` (NaN included)."""
+    out = np.empty(ranges_m.size)
+    for i in range(ranges_m.size):
+        out[i] = near_m if ranges_m[i] <= switch_m else far_m
+    return out
+
+
+@kernel
+def _carried(p_n: np.ndarray, v_n: np.ndarray, t_s: np.ndarray, to_t_s: float) -> np.ndarray:
+    """Positions (U, 3) ``p_n + v_n (to_t_s − t_s)``: each UAV's broadcast carried in time."""
+    out = np.empty_like(p_n)
+    for j in range(p_n.shape[0]):
+        for a in range(3):
+            out[j, a] = p_n[j, a] + v_n[j, a] * (to_t_s - t_s[j])
+    return out
+
+
 def _both_within(moved: tuple[float, float], limits: tuple[float, float]) -> bool:
     return moved[0] <= limits[0] and moved[1] <= limits[1]
 
@@ -248,7 +373,7 @@ class LaserDetector:
         self._confirmer = Confirmer(config.confirm_m, config.confirm_n, config.confirm_radius_m)
         self._background = BackgroundModel(geometry.n_rays, config.background_bins,
                                            config.learn_scans, config.background_alpha,
-                                           config.background_margin_m)
+                                           config.background_margin_m, config.absorb_s)
         self._bg_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._half = 0.5 * np.array(config.uav_size_m)
@@ -258,15 +383,12 @@ class LaserDetector:
         self._stack_key: tuple[int, ...] | None = None
         self._stack_states: list[NavState] = []
         self._stack: tuple[np.ndarray, ...] = ()
+        self._stack_C_nb: dict[int, np.ndarray] = {}
         self._seq = 0
-        # Ray indices behind each fix of the latest `process` call, in its order.
-        self.last_fix_rays: list[np.ndarray] = []
+        self._cand_rows: list[tuple] = []       # (t_s, range_m, bearing_rad, size_m, n_rays)
+        self._verdicts: list[str] = []
         self._scan_no = 0
         self._sigma_theta = geometry.dtheta_rad / math.sqrt(12.0)
-
-    def sigma_r_m(self, ranges_m: np.ndarray) -> np.ndarray:
-        c = self.config
-        return np.where(ranges_m <= c.sigma_switch_m, c.sigma_near_m, c.sigma_far_m)
 
     # -- helpers -------------------------------------------------------------------
     def _stationary(self, pose: ObserverPose) -> bool:
@@ -290,21 +412,35 @@ class LaserDetector:
         return still
 
     def _stacked(self, states: list[NavState]) -> tuple[np.ndarray, ...]:
-        """Positions (U, 3), velocities (U, 3), times (U,) and floored covariances (U, 3, 3)
-        of the UAV states; kept while the same state objects come back (they change at
-        their 10 Hz broadcast rate, scans come at 40 Hz)."""
+        """Positions (U, 3), velocities (U, 3), times (U,), floored covariances (U, 3, 3)
+        and gate radii (U,) m of the UAV states; kept while the same state objects come
+        back (they change at their 10 Hz broadcast rate, scans come at 40 Hz). A UAV's gate,
+        where its returns may lie, is the ball about its broadcast position carried to the
+        scan time (`_gates_and_rays`) whose radius is the cuboid's half diagonal plus
+        √gate_chi2 times the largest (floored) σ of the UAV's position."""
         # Only NavStates are immutable (read-only arrays); anything else is restacked.
         key = tuple(map(id, states)) if all(type(s) is NavState for s in states) else None
         if key is None or self._stack_key != key:
             std = np.array([s.pos_std_m for s in states]).reshape(-1, 3)
             cov = np.zeros((len(states), 3, 3))
             cov[:, _AXES, _AXES] = np.maximum(std, self.config.state_min_std_m) ** 2
+            radius = (0.5 * self._diag_m + math.sqrt(self.config.gate_chi2)
+                      * np.sqrt(cov[:, _AXES, _AXES].max(axis=1)))
             self._stack = (np.array([s.p_n for s in states]).reshape(-1, 3),
                            np.array([s.v_n for s in states]).reshape(-1, 3),
-                           np.array([s.t for s in states], dtype=float), cov)
+                           np.array([s.t for s in states], dtype=float), cov, radius)
             # The states themselves are kept too: an id is unique only while its object lives.
             self._stack_key, self._stack_states = key, list(states)
+            self._stack_C_nb = {}
         return self._stack
+
+    def _attitude(self, state: NavState) -> np.ndarray:
+        """C_nb (3, 3) of a UAV state, kept with the stacked states (`_stacked`)."""
+        key = id(state)
+        C_nb = self._stack_C_nb.get(key)
+        if C_nb is None:
+            C_nb = self._stack_C_nb[key] = quat_to_dcm(np.asarray(state.q_nb, float))
+        return C_nb
 
     def _states(self, uav_states: Sequence[NavState]) -> list[NavState]:
         good = []
@@ -340,17 +476,26 @@ class LaserDetector:
             raise InputError(f"scan has {scan.geometry.n_rays} rays, the detector's geometry "
                              f"{geom.n_rays}")
         self._scan_no += 1
-        self.last_fix_rays = []
+        self._cand_rows: list[tuple] = []
+        self._verdicts: list[str] = []
         states = self._states(uav_states)
         r = scan.ranges_m
-        sigma_r = self.sigma_r_m(r)
+        sigma_r = _range_sigma(r, cfg.sigma_switch_m, cfg.sigma_near_m, cfg.sigma_far_m)
         fg = self._all_rays
-        if cfg.background and self._stationary(pose):
-            fg = self._background.foreground(r, pose.phi_s_rad, cfg.background_sigma_k * sigma_r)
+        C_ns, p_s_n = pose.scanner_pose(self.mount)
+        still = cfg.background and self._stationary(pose)
+        gates, protect = None, None
+        if states:
+            p0, v, t0, _, radius = self._stacked(states)
+            centres, rays_in = _gates_and_rays(r, geom.dirs_s, C_ns, p_s_n, p0, v, t0,
+                                               float(scan.t_s), radius, still)
+            gates, protect = (centres, radius), (rays_in if still else None)
+        if still:
+            fg = self._background.foreground(r, pose.phi_s_rad, cfg.background_sigma_k * sigma_r,
+                                             scan.t_s, protect)
             if fg is None:
                 self.stats.learning_scans += 1
                 return []
-        C_ns, p_s_n = pose.scanner_pose(self.mount)
         if members:
             m_p = np.array([b.p_n for b in members])
             m_C = np.array([b.C_nb for b in members])
@@ -366,55 +511,92 @@ class LaserDetector:
         if idx.size < max(cfg.min_rays_floor, 1):
             self._confirmer.update(self._scan_no, np.empty((0, 3)))
             return []
-        cands = self._candidates(r, idx, sigma_r)
-        self.stats.candidates += len(cands)
-        cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c in cands]).reshape(-1, 3)
-        confirmed = [(rays, cen, track) for (rays, cen), (track, ok)
-                     in zip(cands, self._confirmer.update(self._scan_no, cand_p_n), strict=True)
-                     if ok]
+        cands = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
+        cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
+        confirmed = []
+        for (rays, cen, k), (track, ok) in zip(
+                cands, self._confirmer.update(self._scan_no, cand_p_n), strict=True):
+            if ok:
+                confirmed.append((rays, cen, track, k))
+            else:
+                self._set_verdict(k, "unconfirmed")
         if not confirmed:
             return []
         return self._fixes(scan, pose, C_ns, p_s_n, confirmed, states, r, sigma_r)
 
-    def _candidates(self, r: np.ndarray, idx: np.ndarray, sigma_r: np.ndarray) -> list:
-        """Groups of the returns ``idx`` that pass the size tests, with their centroid centres.
+    def _set_verdict(self, k: int, verdict: str) -> None:
+        """Record ``verdict`` for candidate ``k`` of this scan."""
+        self._verdicts[k] = verdict
+        self.stats.by_verdict[verdict] = self.stats.by_verdict.get(verdict, 0) + 1
 
-        Lone returns, segmentation, joining of split pieces and the size tests:
-        `swarm_relnav.laser.segment.candidate_groups`.
+    @property
+    def last_candidates(self) -> list[Candidate]:
+        """Every group the segmenter found in the latest `process` call, with its verdict."""
+        return [Candidate(t, rng, brg, size, n, v) for (t, rng, brg, size, n), v
+                in zip(self._cand_rows, self._verdicts, strict=True)]
+
+    def _candidates(self, scan: LaserScan, idx: np.ndarray, sigma_r: np.ndarray,
+                    C_ns: np.ndarray, p_s_n: np.ndarray,
+                    gates: tuple[np.ndarray, ...] | None) -> list:
+        """Groups of the returns ``idx`` that pass the size and likeness tests, with their
+        centroid centres and their index in ``last_candidates``.
+
+        Lone returns, segmentation, joining of split pieces, the size tests and the
+        likeness tests (step 6): `swarm_relnav.laser.segment.classify_groups`.
         """
         geom, cfg = self.geometry, self.config
-        idx, g_start, g_stop, n_segments = candidate_groups(
+        r = scan.ranges_m
+        gate_p, gate_r = _NO_GATES if gates is None else gates
+        idx, g_start, g_stop, verdicts, stats, n_segments = classify_groups(
             r, idx, geom.cos_sin, sigma_r, geom.dtheta_rad, cfg.lambda_rad, cfg.max_gap_rays,
             cfg.merge_gap_rays, self._diag_m + cfg.extent_margin_m, min(cfg.uav_size_m),
-            cfg.min_rays_fraction, cfg.min_rays_floor)
+            cfg.min_rays_fraction, cfg.min_rays_floor, geom.theta_rad, geom.dirs_s, C_ns,
+            p_s_n, gate_p, gate_r, self._half, cfg.chord_min_fraction,
+            cfg.see_through_max_rays, cfg.background_margin_m,
+            math.nan if cfg.ground_d_m is None else cfg.ground_d_m, cfg.min_height_m)
         self.stats.segments += n_segments
         out = []
-        for a, b in zip(g_start.tolist(), g_stop.tolist(), strict=True):
+        for a, b, code, (mean_r, bearing, size) in zip(g_start.tolist(), g_stop.tolist(),
+                                                       verdicts.tolist(), stats.tolist(),
+                                                       strict=True):
             rays = idx[a:b]
+            k = len(self._cand_rows)
+            t_mid = scan.t_s + float(geom.ray_offsets_s[rays[rays.size // 2]])
+            self._cand_rows.append((t_mid, mean_r, bearing, size, rays.size))
+            self._verdicts.append("fix")
+            if code not in (GROUP_TOO_FEW_RAYS, GROUP_TOO_LONG):
+                self.stats.candidates += 1
+            if code != LIKE_OK:
+                self._set_verdict(k, _VERDICT_OF[code])
+                continue
             cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
-            out.append((rays, cen))
+            out.append((rays, cen, k))
         return out
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
                sigma_r: np.ndarray) -> list[RelativeFix]:
         geom, cfg = self.geometry, self.config
-        times = [scan.t_s + geom.ray_offsets_s[rays[rays.size // 2]] for rays, _, _ in confirmed]
-        chain = [propagate_fix(cen.x_s, cen.cov_s, self.mount, pose) for _, cen, _ in confirmed]
+        times = [scan.t_s + geom.ray_offsets_s[rays[rays.size // 2]]
+                 for rays, _, _, _ in confirmed]
+        chain = [propagate_fix(cen.x_s, cen.cov_s, self.mount, pose) for _, cen, _, _ in confirmed]
         det_p = np.array([c.p_n for c in chain])
         det_cov = np.array([c.cov_n for c in chain])
         t_mid = sum(times) / len(times)               # all hits of one scan: within 25 ms
-        p0, v, t0, uav_cov = self._stacked(states)
-        uav_p = p0 + v * (t_mid - t0)[:, None]
+        p0, v, t0, uav_cov, _ = self._stacked(states)
+        uav_p = _carried(p0, v, t0, float(t_mid))
         match = associate(det_p, det_cov, uav_p, uav_cov, cfg.gate_chi2, cfg.ambiguity_chi2)
         fixes = []
-        self.last_fix_rays = [rays for rays, _, _ in confirmed]
-        for (rays, cen, track), t_fix, geo, j in zip(confirmed, times, chain, match,
-                                                      strict=True):
+        for (rays, cen, track, k), t_fix, geo, j in zip(confirmed, times, chain, match,
+                                                         strict=True):
+            if j < 0 and j != AMBIGUOUS and not cfg.publish_unassociated:
+                self._set_verdict(k, "unassociated")
+                continue
+            self._set_verdict(k, "fix")
             target = UNKNOWN if j < 0 else states[j].src
             if j >= 0 and cfg.centre == "model":
-                C_sb = C_ns.T @ quat_to_dcm(np.asarray(states[j].q_nb, float))
+                C_sb = C_ns.T @ self._attitude(states[j])
                 d_m = float(C_ns[:, 2] @ (uav_p[j] - p_s_n))
                 across = support_half_m(C_sb, self._half) / math.sqrt(3.0)
                 est = model_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
