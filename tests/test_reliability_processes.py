@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 
 from agents.scenario import load_scenario
-from swarm_relnav.bus import RelnavBus, zenoh_config
+from swarm_relnav.bus import RelnavBus, state_key, zenoh_config
 from swarm_relnav.sim.trace import read_trace
+from swarm_relnav.wire import NavState
 from tests.conftest import AGENT_START_RE, AGENTS, free_tcp_port, short_paper
 
 pytestmark = [pytest.mark.processes, pytest.mark.slow]
@@ -72,6 +73,7 @@ def test_uav_notices_a_dead_rover_through_liveliness_and_resumes_when_it_returns
               str(ZENOH / "client.json5"), "--connect", ep, "--start-in", "3"]
     with RelnavBus.open(zenoh_config("client", connect=[ep])) as bus:
         rovers = bus.watch_alive("ugv")
+        states = bus.subscribe(state_key("uav1"), expected=NavState)
         ugv, uav, epoch = _start_pair(spawn, common, ("--out", str(out)))
         ev = rovers.get(timeout=10.0)
         assert ev is not None and (ev.event, ev.agent_id) == ("join", "ugv1")
@@ -80,6 +82,14 @@ def test_uav_notices_a_dead_rover_through_liveliness_and_resumes_when_it_returns
         t_kill = (time.time() - epoch) * SPEED
         ev = rovers.get(timeout=LEASE_S + 2.0)
         assert ev is not None and (ev.event, ev.agent_id) == ("leave", "ugv1")
+        # The new rover starts once the UAV has said it coasts: started earlier, a UAV
+        # slowed by a loaded machine could take the leave and the join in one step.
+        deadline = time.monotonic() + LEASE_S + 10.0
+        while True:
+            rec = states.get(timeout=max(0.0, deadline - time.monotonic()))
+            assert rec is not None, "the UAV never reported aiding 'none' after the kill"
+            if rec.msg is not None and rec.msg.aiding == "none":
+                break
     ugv2 = spawn([*AGENTS, "agent", "ugv", "--id", "ugv1", *common])
     ugv2.expect(AGENT_START_RE.pattern)
     uav.expect(r"done at t=60\.000 s", timeout_s=30.0)
