@@ -6,7 +6,8 @@ from ``wait4``.
 
 - ``sim_swarm_large_rss_ratio`` runs swarm_large for 60 s and for 600 s simulated.
 - ``sim_swarm_large_overhead`` is the sim's wall time over the physics it did,
-  costed with this process's own ``ekf_propagate``, ``scan_simulate``,
+  costed with this process's own ``ekf_propagate`` (with the default number of
+  source-bias blocks, the filter a UAV runs), ``scan_simulate``,
   ``detect`` and ``radio_fix`` rows: one filter propagation per UAV and IMU
   sample, one simulated and detected scan per rover scan, one multilateration
   per radio fix due (the work a run without any bus would still do).
@@ -114,10 +115,15 @@ def physics_s(doc: dict, imu_rate_hz: float, costs_s: dict[str, float]) -> float
 
 def physics_costs_s() -> dict[str, float]:
     """Seconds per unit of physics, from this process's nav, laser and radio rows."""
+    from swarm_relnav.aiding import AidingConfig
+
     from . import laser, nav, radio
 
-    rows = {r.name: r for r in [*nav._propagate(), *laser._simulate_rows(),
-                                *laser._detect_rows(), *radio._fix_rows()]}
+    # The filter a UAV of the simulator runs: the core states and its source-bias blocks.
+    n_bias = AidingConfig().max_bias_sources
+    rows = {r.name: r for r in [*nav._propagate(n_bias, "ekf_propagate"),
+                                *laser._simulate_rows(), *laser._detect_rows(),
+                                *radio._fix_rows()]}
     return {"ekf_propagate": 1.0 / rows["ekf_propagate"].value,
             "scan_simulate": rows["scan_simulate"].value * 1e-6,
             "detect": rows["detect"].value * 1e-6,
