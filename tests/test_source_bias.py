@@ -262,3 +262,30 @@ def test_the_autopilot_gets_the_total_position_covariance():
     # Two sources each declaring (0.2 m)^2 shared: the position cannot be known better
     # than what one fix's shared part and the take-off prior leave.
     assert np.all(np.sqrt(np.diag(est.P_pos_n)) > 0.02)
+
+
+def test_a_reset_to_a_declaring_fix_keeps_the_shared_part_in_the_position_covariance():
+    """Given a trusted radio 10 m off the estimate (rejected for more than 1 s, alive, no
+    other source), when it resets the filter, then the position covariance holds the fix's
+    whole covariance: own noise and shared part, not the own noise alone."""
+    from swarm_relnav.bus.liveliness import AliveEvent
+
+    truth = CircleClimb()
+    ekf = _ekf(2)
+    mgr = AidingManager(ekf, _CONFIG, own_id="uav1")
+    own, B = 0.05**2 * np.eye(3), 0.2**2 * np.eye(3)
+    mgr.on_alive(AliveEvent("join", "radio", "as4-x", "alive/radio/as4-x", 0.0))
+    reset_at, seq = None, 0
+    for k, s in enumerate(_samples(4.0)):
+        ekf.propagate(s.t, s.w_ib_b, s.f_b)
+        if k % 20 or s.t < 1.0:
+            continue
+        out = mgr.on_fix(make_fix(src="as4-x", kind="radio", seq=seq, t=s.t,
+                                  p_n=truth.p_n(s.t) + [10.0, 0.0, 0.0], cov_n=own + B,
+                                  bias_cov_n=B, bias_tau_s=30.0))
+        seq += 1
+        if out.result is not None and out.result.reset:
+            reset_at = s.t
+            break
+    assert reset_at is not None
+    assert np.all(np.diag(ekf.pos_cov_n) >= np.diag(own + B) - 1e-12)

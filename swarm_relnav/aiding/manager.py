@@ -257,13 +257,17 @@ class AidingManager:
         else:
             fuse = (active and now >= s.flooding_until_s
                     and (not rejecting(s, cfg, now) or self._faults[kind] == "rejects"))
+        joining = False
+        if fuse and biased and (s.bias_slot is None
+                                or self._slot_owner.get(s.bias_slot, (None, None))[1] is not s):
+            p0, P0 = self.ekf.p_n, self.ekf.pos_cov_n     # before the new bias state
+            joining = self._take_slot(st, s, fix) is not None
+            fuse = joining            # no state to fuse it with: it is only tested
         if fuse:
             other_ok = any(self._faults[k] == "" for k in self._faults if k != kind)
             allow = may_reset(cfg, active, alive, now < s.suspect_until_s, other_ok)
-            joining = biased and (s.bias_slot is None
-                                  or self._slot_owner.get(s.bias_slot, (None, None))[1] is not s)
             event = "join" if joining else "switch" if self._switched else ""
-            if event:
+            if event and not joining:
                 p0, P0 = self.ekf.p_n, self.ekf.pos_cov_n
             if biased:
                 res = self._fuse_biased(fix, st, s, allow)
@@ -311,17 +315,16 @@ class AidingManager:
         return FixOutcome("checked", res.reason, res)
 
     def _fuse_biased(self, fix, st: SourceStatus, s: SenderStatus, allow: bool) -> FusionResult:
-        """Fuse a fix that declares its sender's shared error, with the sender's bias state."""
+        """Fuse a fix that declares its sender's shared error, with the sender's bias state
+        (``s.bias_slot``, held). A reset puts the position on the fix with its whole
+        ``cov_n`` and starts the bias again, uncorrelated: that counts the shared part twice
+        (``p`` and ``b`` each carry it), the cautious side of the true ``P_pb = -B``."""
         slot = s.bias_slot
-        if slot is None or self._slot_owner.get(slot, (None, None))[1] is not s:
-            slot = self._take_slot(st, s, fix)
-            if slot is None:
-                return self.ekf.check_position(fix.t, fix.p_n, fix.cov_n, self.lever_arm_b)
         own = fix.cov_n - fix.bias_cov_n
         res = self._resetters[st.kind].fuse(fix.t, fix.p_n, own, self.lever_arm_b,
-                                            allow_reset=allow, bias=slot)
+                                            allow_reset=allow, bias=slot,
+                                            reset_cov_n=fix.cov_n)
         if res.reset:
-            # The position now stands on this fix alone: the sender's bias starts again.
             self.ekf.start_bias(fix.t, slot, fix.bias_cov_n, fix.bias_tau_s)
         return res
 
@@ -329,16 +332,14 @@ class AidingManager:
         """Give ``s`` a source-bias state (a free one, else the longest-silent holder's)."""
         owners = self._slot_owner
         free = [k for k, o in owners.items() if o is None]
-        if free:
-            slot = free[0]
-        else:
-            slot = min(owners, key=lambda k: owners[k][1].last_rx_s)
+        slot = free[0] if free else min(owners, key=lambda k: owners[k][1].last_rx_s)
+        if not self.ekf.start_bias(fix.t, slot, fix.bias_cov_n, fix.bias_tau_s):
+            return None
+        if not free:
             _, old = owners[slot]
             old.bias_slot = None
             _log.info("aiding: %s takes the bias state of %s (silent since %.3f s)",
                       s.src, old.src, old.last_rx_s)
-        if not self.ekf.start_bias(fix.t, slot, fix.bias_cov_n, fix.bias_tau_s):
-            return None
         owners[slot] = (st, s)
         s.bias_slot = slot
         self._slot_B_inv[slot] = np.linalg.inv(fix.bias_cov_n)

@@ -75,11 +75,12 @@ class ResetOnRejection:
         self._last_fused_t: float | None = None
 
     def fuse(self, t: float, p_n, cov_n, lever_arm_b=None, allow_reset: bool = True,
-             bias: str | None = None) -> FusionResult:
+             bias: str | None = None, reset_cov_n=None) -> FusionResult:
         """`InsEkf.fuse_position`; a rejected fix that ends a long enough streak resets the
         position to it when ``allow_reset`` (the result then has ``reset`` set). ``bias``:
         the fix's source-bias block (`InsEkf.fuse_position`); the caller restarts it after
-        a reset.
+        a reset. ``reset_cov_n``: the position covariance a reset sets (default ``cov_n``;
+        a fix fused with a bias block resets with its whole covariance).
 
         Rejections count towards the streak whether or not a reset is allowed;
         fixes outside the filter's history and singular ones do not.
@@ -101,7 +102,8 @@ class ResetOnRejection:
         coast_s = t - (self._last_fused_t if self._last_fused_t is not None else self._first_t)
         vel_std = max(cfg.vel_std_floor_m_s,
                       float(np.linalg.norm(res.innovation)) / max(coast_s, 1.0))
-        if not self.ekf.reset_position(t, p_n, cov_n, lever_arm_b, vel_std_m_s=vel_std):
+        if not self.ekf.reset_position(t, p_n, cov_n if reset_cov_n is None else reset_cov_n,
+                                       lever_arm_b, vel_std_m_s=vel_std):
             return res
         self._first_t, self._count, self._last_fused_t = None, 0, t
         return dataclasses.replace(res, reset=True)
