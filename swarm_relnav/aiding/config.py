@@ -139,9 +139,10 @@ class AidingConfig:
     max_bias_sources : source-bias states the filter carries (one per sender whose fixes
         declare a shared error, ``bias_cov_n``); a new one takes the state of the
         longest-silent sender when all are in use.
-    bias_alpha : false-alarm probability of the bias test: a sender whose estimated bias
-        ``b`` has ``b^T B^-1 b`` above the chi-square(3) ``1 - bias_alpha`` quantile (``B`` its
-        declared ``bias_cov_n``) disagrees with the others beyond what it declared.
+    bias_alpha : the bias test's limit, as a chi-square(3) tail probability: a sender whose
+        estimated bias ``b`` has ``b^T B^-1 b`` above the ``1 - bias_alpha`` quantile (``B``
+        its declared ``bias_cov_n``) disagrees with the others beyond what it declared. An
+        upper bound of the false-alarm rate per test (the estimate's covariance is below B).
     bias_persist_s : it is flagged once the test has failed continuously for this long, s
         (the test runs after every fusion: one failed test is not a fault).
     """

@@ -19,13 +19,16 @@ Two kinds of fix reach the filter:
   held bias ``b`` is tested against its declared ``B``: ``b^T B^-1 b`` above the
   chi-square(3) ``1 - bias_alpha`` quantile for ``bias_persist_s`` flags the sender (it
   disagrees with the others beyond what it declared; logged, and its kind reports
-  "degraded"). With two or
-  more other senders fused within their ``stale_after_s``, the flagged sender with the
-  largest test value is excluded for ``suspect_hold_s`` and until a fix of it agrees with
-  the estimate within its declared ``cov_n`` (outvoted, the way receiver
-  autonomous integrity monitoring excludes one satellite: Brown, "A baseline GPS RAIM
-  scheme", NAVIGATION 39(3), 1992); with one other, it is only reported, as two sources
-  cannot say which of them is wrong.
+  "degraded"). The statistic is a cautious one: for a healthy sender the estimate's own
+  covariance is ``B - P_bb``, smaller than ``B``, so its false-alarm rate per test is below
+  ``bias_alpha`` and its power lower than that of ``b^T (B - P_bb)^-1 b``. With two or
+  more other senders heard from within their ``stale_after_s``, the flagged sender with
+  the largest test value is excluded for ``suspect_hold_s`` and until a fix of it agrees
+  with the estimate within its declared ``cov_n`` (after the fault exclusion of receiver
+  autonomous integrity monitoring, Brown, "A baseline GPS RAIM scheme", NAVIGATION
+  39(3), 1992, though without its parity test: the excluded sender's earlier fixes stay in
+  the state); with one other, it is only reported, as two sources cannot say which of
+  them is wrong.
 - A fix without those fields is independent of the others, as the wire's version 1
   always said: fixes of the active kind are fused (through the kind's
   `ResetOnRejection`), fixes of every other kind only tested (`InsEkf.check_position`)

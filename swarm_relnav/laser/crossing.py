@@ -31,8 +31,10 @@ the range times the angle, the same along one track (a turret following the UAV,
 UAV flying in the plane) but turning with the bearing and changing sign between
 crossings on opposite sides. A first-order Gauss-Markov process with a correlation
 time of a few seconds (``bias_tau_s``, 5 s) covers both: common along a track, free to
-change between crossings; for the position part, which is constant, it is the
-conservative choice (the filter never holds more than the declared prior about it).
+change between crossings. For the position part, which is constant, it is not
+conservative: crossings more than a few seconds apart see it as a fresh error, so a
+filter averages it down over many crossings while it stays. Separate blocks (a
+constant one for position and centre, pose states for the attitude) would be right.
 """
 
 from __future__ import annotations
