@@ -52,13 +52,17 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(command_run=mod.run)
     return parser
 
 
 def synopsis(width: int = 100) -> str:
     """Every command's usage, wrapped at ``width`` columns: the README's "Command line"
-    block (tests/test_cli_synopsis.py compares the two)."""
+    block (tests/test_cli_synopsis.py compares the two).
+
+    argparse offers no public way to list a parser's subcommands and actions; this reads its
+    `_actions`, `_SubParsersAction` and `_mutually_exclusive_groups`, which the standard
+    library's own help formatter uses and which have stayed as they are since Python 3.2."""
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     blocks = [f"{parser.prog} [--log-level {{DEBUG,INFO,WARNING,ERROR}}] COMMAND ..."]
@@ -87,7 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level, format="%(levelname)s %(name)s: %(message)s",
                         force=True)
     try:
-        return int(args._run(args) or 0)
+        return int(args.command_run(args) or 0)
     except RelnavError as exc:
         return _fail(args.command, str(exc))
     except IsADirectoryError as exc:

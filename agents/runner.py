@@ -159,6 +159,13 @@ class SwarmRunner:
             for box in a.inboxes:
                 box.managed = True
 
+    def start(self) -> None:
+        """Open the router and every agent's session, build the agents, and return once
+        every session has heard every other and every UAV has seen every liveliness token
+        (what `run` does before its first step)."""
+        self._make_agents()
+        self._handshake()
+
     @property
     def agents(self) -> list[Agent]:
         return [*self.phase_a, *self.phase_b]
@@ -267,8 +274,7 @@ class SwarmRunner:
         """
         setup0 = time.perf_counter()
         try:
-            self._make_agents()
-            self._handshake()
+            self.start()
             self.setup_s = time.perf_counter() - setup0
             wall0 = time.perf_counter()
             steps = int(round(self.sc.duration_s / self.sc.step_s))

@@ -11,8 +11,7 @@ def test_every_session_is_a_client_of_one_router():
     sc = load_scenario("leapfrog_fallback").with_duration(0.5)
     r = SwarmRunner(sc, 1)
     try:
-        r._make_agents()
-        r._handshake()
+        r.start()
         assert r.router is not None
         assert all(b.session.info.routers_zid() == [r.router.zid()] for b in r.buses)
         assert all(b.session.info.peers_zid() == [] for b in r.buses)

@@ -54,7 +54,7 @@ def bench_scene(seed: int = 1) -> tuple[ScanGeometry, np.ndarray, np.ndarray, li
     return geom, C_ns, p_s_n, targets
 
 
-def _simulate_rows() -> list[Row]:
+def simulate_rows() -> list[Row]:
     geom, C_ns, p_s_n, targets = bench_scene()
     s = per_call_s(lambda: simulate_scan(geom, C_ns, p_s_n, targets, ground_d_m=GROUND_D_M), 300)
     us = s * 1e6
@@ -69,7 +69,7 @@ def _decode_rows() -> list[Row]:
     return [Row("scip_decode", s * 1e6, "us", "", None)]
 
 
-def _detect_rows() -> list[Row]:
+def detect_rows() -> list[Row]:
     geom, C_ns, p_s_n, targets = bench_scene()
     pose = ObserverPose(UGV_P_N, np.eye(3), 0.0, cov_pos_n=[0.05**2] * 3,
                         cov_att_n=[0.002**2] * 3, sigma_phi_rad=1e-3)
@@ -95,5 +95,5 @@ def _detect_rows() -> list[Row]:
 
 
 def benchmarks() -> list[Benchmark]:
-    return [Benchmark("scan_simulate", _simulate_rows), Benchmark("scip_decode", _decode_rows),
-            Benchmark("detect", _detect_rows)]
+    return [Benchmark("scan_simulate", simulate_rows), Benchmark("scip_decode", _decode_rows),
+            Benchmark("detect", detect_rows)]

@@ -37,7 +37,7 @@ def _imu(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return w, f
 
 
-def _propagate(n_sources: int = 0, name: str = "ekf_propagate") -> list[Row]:
+def propagate_rows(n_sources: int = 0, name: str = "ekf_propagate") -> list[Row]:
     rate_hz, n, repeats = 2460.0, 20000, 5
     w, f = _imu(n)
     rates = []
@@ -71,6 +71,6 @@ def _fuse(n_sources: int = 0, name: str = "ekf_fuse_position") -> list[Row]:
 
 
 def benchmarks() -> list[Benchmark]:
-    return [Benchmark("ekf_propagate", _propagate), Benchmark("ekf_fuse_position", _fuse),
-            Benchmark("ekf_propagate_2src", lambda: _propagate(2, "ekf_propagate_2src")),
+    return [Benchmark("ekf_propagate", propagate_rows), Benchmark("ekf_fuse_position", _fuse),
+            Benchmark("ekf_propagate_2src", lambda: propagate_rows(2, "ekf_propagate_2src")),
             Benchmark("ekf_fuse_position_2src", lambda: _fuse(2, "ekf_fuse_position_2src"))]

@@ -42,7 +42,7 @@ def _problems(n: int = 30):
     return out
 
 
-def _fix_rows() -> list[Row]:
+def fix_rows() -> list[Row]:
     problems = _problems()
     rows = []
     for name, cfg, target in [("radio_fix", MultilatConfig(), FIX_TARGET_US),
@@ -77,4 +77,4 @@ def _step_rows() -> list[Row]:
 
 
 def benchmarks() -> list[Benchmark]:
-    return [Benchmark("radio_fix", _fix_rows), Benchmark("radio_step_8uav", _step_rows)]
+    return [Benchmark("radio_fix", fix_rows), Benchmark("radio_step_8uav", _step_rows)]

@@ -121,9 +121,9 @@ def physics_costs_s() -> dict[str, float]:
 
     # The filter a UAV of the simulator runs: the core states and its source-bias blocks.
     n_bias = AidingConfig().max_bias_sources
-    rows = {r.name: r for r in [*nav._propagate(n_bias, "ekf_propagate"),
-                                *laser._simulate_rows(), *laser._detect_rows(),
-                                *radio._fix_rows()]}
+    rows = {r.name: r for r in [*nav.propagate_rows(n_bias, "ekf_propagate"),
+                                *laser.simulate_rows(), *laser.detect_rows(),
+                                *radio.fix_rows()]}
     return {"ekf_propagate": 1.0 / rows["ekf_propagate"].value,
             "scan_simulate": rows["scan_simulate"].value * 1e-6,
             "detect": rows["detect"].value * 1e-6,
