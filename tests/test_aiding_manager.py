@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from swarm_relnav.aiding import AidingConfig, AidingManager, ResetConfig, ResetOnRejection
+from swarm_relnav.bus import alive_key, key_of
 from swarm_relnav.bus.liveliness import AliveEvent
 from swarm_relnav.bus.subscription import Received, SeqTracker
 from swarm_relnav.earth import Origin
@@ -32,7 +33,7 @@ SIGMA = {"radio": 0.2, "laser": 0.05, "camera": 0.3, "sonar": 0.5}
 
 
 def alive(agent, t, event="join", role="ugv"):
-    return AliveEvent(event, role, agent, f"relnav/default/alive/{role}/{agent}", t)
+    return AliveEvent(event, role, agent, alive_key(role, agent), t)
 
 
 class Radio:
@@ -241,7 +242,7 @@ def _rx_feeder(fl):
     tracker = SeqTracker()
 
     def deliver(fix, t_rx):
-        key = f"relnav/default/fix/{fix.kind}/{fix.src}/{fix.target}"
+        key = key_of(fix)
         status, lost = tracker.update(fix.src, key, fix.seq)
         return fl.mgr.on_fix(fix, Received(key, fix, None, t_rx, lost, status))
     fl.deliver = deliver

@@ -19,7 +19,7 @@ import sys
 import threading
 
 from agents.zenoh_args import add_zenoh_arguments, open_connected
-from swarm_relnav.bus import Received
+from swarm_relnav.bus import Received, root_keyexpr
 from swarm_relnav.errors import ConfigError
 from swarm_relnav.wire import to_dict
 
@@ -28,7 +28,7 @@ HELP = "print decoded swarm messages as JSON lines (default key expression relna
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("keyexpr", nargs="?", default="relnav/**", metavar="KEYEXPR",
+    p.add_argument("keyexpr", nargs="?", default=root_keyexpr(), metavar="KEYEXPR",
                    help="Zenoh key expression to subscribe to (default relnav/**)")
     p.add_argument("--count", type=int, metavar="N",
                    help="exit after N lines (default: run until Ctrl-C)")

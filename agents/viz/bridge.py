@@ -13,7 +13,7 @@ from __future__ import annotations
 import threading
 import time
 
-from swarm_relnav.bus import RelnavBus
+from swarm_relnav.bus import RelnavBus, swarm_keyexpr
 from swarm_relnav.sim.metrics import LatencyStats
 
 from .observer import VizObserver
@@ -36,7 +36,7 @@ class ZenohBridge:
 
     def __init__(self, bus: RelnavBus, observer: VizObserver) -> None:
         self.observer = observer
-        self.sub = bus.subscribe(f"relnav/{bus.swarm}/**", maxlen=QUEUE_LEN)
+        self.sub = bus.subscribe(swarm_keyexpr(bus.swarm), maxlen=QUEUE_LEN)
         self.latency = LatencyStats()
         self.forwarded = 0
         self.errors = 0
