@@ -30,9 +30,10 @@ import copy
 import fnmatch
 import re
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
-from swarm_relnav.config import Where
+from swarm_relnav.config import Where, param, read_config
 from swarm_relnav.errors import ConfigError
 
 __all__ = ["expand_groups"]
@@ -64,44 +65,50 @@ def _set(table: dict, dotted: Sequence[str], value: Any) -> None:
     table[dotted[-1]] = value
 
 
-def _offsets(role: str, layout: Mapping, count: int, where: Where,
+@dataclass(frozen=True)
+class GridLayout:
+    """``{ type = "grid", spacing_m = [DN, DE], columns = C }``."""
+
+    type: str = param(choices=("grid",))
+    spacing_m: tuple[float, float] = param()
+    columns: int = param(min_value=1)
+
+
+@dataclass(frozen=True)
+class AroundLayout:
+    """``{ type = "around", role = "ugv" }``."""
+
+    type: str = param(choices=("around",))
+    role: str = param(choices=("ugv",))
+
+
+_LAYOUTS = {"grid": GridLayout, "around": AroundLayout}
+
+
+def _offsets(role: str, table: Mapping, count: int, where: Where,
              rovers: list[Mapping]) -> list[tuple[float, float, float] | None]:
     """Per member: (n, e, d) added to the place (grid), or the place itself (around)."""
-    kind = layout.get("type")
-    if kind == "grid":
-        unknown = set(layout) - {"type", "spacing_m", "columns"}
-        if unknown:
-            raise ConfigError(f"{where.key(sorted(unknown)[0])}: unknown key (known: type, "
-                              "spacing_m, columns)")
-        spacing = layout.get("spacing_m")
-        cols = layout.get("columns")
-        if (not isinstance(spacing, list) or len(spacing) != 2
-                or not all(_number(s) for s in spacing)):
-            raise ConfigError(f"{where.key('spacing_m')}: expected [north_m, east_m], "
-                              f"got {spacing!r}")
-        if not isinstance(cols, int) or isinstance(cols, bool) or cols < 1:
-            raise ConfigError(f"{where.key('columns')}: expected an integer >= 1, got {cols!r}")
-        return [((k % cols) * float(spacing[0]), (k // cols) * float(spacing[1]), 0.0)
-                for k in range(count)]
-    if kind == "around":
-        unknown = set(layout) - {"type", "role"}
-        if unknown:
-            raise ConfigError(f"{where.key(sorted(unknown)[0])}: unknown key (known: type, role)")
-        if role != "uav" or layout.get("role") != "ugv":
-            raise ConfigError(f"{where.key('role')}: \"around\" places UAVs around rovers: "
-                              f"role = \"ugv\" in a [[uav]] group")
-        if count > len(rovers):
-            raise ConfigError(f"{where.key('type')}: {count} UAVs around {len(rovers)} "
-                              "rovers ([[ugv]]): one rover per UAV of the group")
-        out = []
-        for k in range(count):
-            p = rovers[k].get("position_n_m")
-            if not isinstance(p, list) or len(p) != 3 or not all(_number(x) for x in p):
-                raise ConfigError(f"{where.key('role')}: rover {rovers[k].get('id')!r} has no "
-                                  "position_n_m to orbit")
-            out.append((float(p[0]), float(p[1]), None))
-        return out
-    raise ConfigError(f"{where.key('type')}: expected \"grid\" or \"around\", got {kind!r}")
+    kind = table.get("type")
+    if kind not in _LAYOUTS:
+        raise ConfigError(f"{where.key('type')}: expected \"grid\" or \"around\", got {kind!r}")
+    layout = read_config(_LAYOUTS[kind], table, where)
+    if isinstance(layout, GridLayout):
+        (dn, de), cols = layout.spacing_m, layout.columns
+        return [((k % cols) * dn, (k // cols) * de, 0.0) for k in range(count)]
+    if role != "uav":
+        raise ConfigError(f"{where.key('type')}: \"around\" places UAVs around rovers: "
+                          f"it goes in a [[uav]] group")
+    if count > len(rovers):
+        raise ConfigError(f"{where.key('type')}: {count} UAVs around {len(rovers)} "
+                          "rovers ([[ugv]]): one rover per UAV of the group")
+    out = []
+    for k in range(count):
+        p = rovers[k].get("position_n_m")
+        if not isinstance(p, list) or len(p) != 3 or not all(_number(x) for x in p):
+            raise ConfigError(f"{where.key('role')}: rover {rovers[k].get('id')!r} has no "
+                              "position_n_m to orbit")
+        out.append((float(p[0]), float(p[1]), None))
+    return out
 
 
 def _members(role: str, template: Mapping, where: Where, numbers: dict[str, int],

@@ -52,8 +52,6 @@ BUILTIN = ("paper_circle", "turret_tracking", "leapfrog_fallback", "swarm_large"
 RESOLVED_NAME = "scenario.resolved.toml"
 _DEG = math.pi / 180.0
 _IMU_MODELS = ("adis16488", "perfect")
-#: Floor on a UAV's broadcast position std (m) when a rover associates a detection with it.
-_STATE_MIN_STD_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -86,8 +84,7 @@ class ScannerSpec:
     dither_hz: float = param(2.0, above=0.0)
     encoder_std_rad: float = param(0.03 * _DEG, min_value=0.0)
     beam: BeamModel | None = field(default_factory=BeamModel)
-    detector: DetectorConfig = field(
-        default_factory=lambda: DetectorConfig(state_min_std_m=_STATE_MIN_STD_M))
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
     crossing: CrossingConfig = field(default_factory=CrossingConfig)
     publish_scans: bool = False
 

@@ -97,11 +97,5 @@ def test_fault_validation():
         RadioFaults.from_entries([(0.0, None, "uav1", "biased", {})])
     with pytest.raises(InputError, match="unknown params"):
         RadioFaults.from_entries([(0.0, None, "uav1", "biased", {"bias": 1.0})])
-    with pytest.raises(InputError, match=r"f.toml \[\[radio.faults\]\]\[0\]: unknown key 'when'"):
-        RadioFaults.from_mapping_list([{"when": 1}], "f.toml [[radio.faults]]")
-    with pytest.raises(InputError, match=r"\[0\]: missing key 'mode'"):
-        RadioFaults.from_mapping_list([{"t_start_s": 1.0, "member": "uav1"}], "f.toml")
-    tab = RadioFaults.from_mapping_list(
-        [{"t_start_s": 30, "t_end_s": 90, "member": "uav1", "mode": "silent"}], "f.toml")
-    (fault,) = tab
+    fault = RadioFault(30.0, 90.0, "uav1", "silent")
     assert [fault.active(t) for t in (29.9, 30.0, 89.9, 90.0)] == [False, True, True, False]

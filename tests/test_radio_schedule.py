@@ -100,16 +100,3 @@ def test_errors():
     s.goal_reached("uav1", 5.0)
     with pytest.raises(InputError, match="before the previous report"):
         s.goal_reached("uav2", 4.0)
-
-
-def test_from_mapping():
-    s = LeapfrogSchedule.from_mapping({"groups": [A, B], "period_s": 20.0,
-                                       "fixed_anchors": ["beacon1"]}, "x.toml [radio.schedule]")
-    assert s.leg_at(25.0).movers == tuple(B) and "beacon1" in s.leg_at(25.0).anchors
-    assert LeapfrogSchedule.from_mapping({"groups": [A, B]}, "x.toml").period_s is None
-    with pytest.raises(ConfigError, match=r"x.toml \[radio.schedule\]: unknown key 'period'"):
-        LeapfrogSchedule.from_mapping({"groups": [A], "period": 1.0}, "x.toml [radio.schedule]")
-    with pytest.raises(ConfigError, match="x.toml: missing key 'groups'"):
-        LeapfrogSchedule.from_mapping({}, "x.toml")
-    with pytest.raises(ConfigError, match="x.toml: LeapfrogSchedule.period_s"):
-        LeapfrogSchedule.from_mapping({"groups": [A], "period_s": -1.0}, "x.toml")

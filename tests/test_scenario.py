@@ -82,7 +82,7 @@ def test_one_default_per_key():
     s = ScannerSpec()
     assert s.slew_rad_s == 180.0 * DEG and s.encoder_std_rad == 0.03 * DEG
     assert s.beam == BeamModel() and s.crossing == CrossingConfig()
-    assert s.detector == DetectorConfig(state_min_std_m=0.5)
+    assert s.detector == DetectorConfig() and s.detector.state_min_std_m == 0.5
 
 
 def test_sub_tables_are_validated_when_the_scenario_loads(tmp_path):
@@ -96,6 +96,16 @@ def test_sub_tables_are_validated_when_the_scenario_loads(tmp_path):
     with pytest.raises(ConfigError, match=r"bad.toml: radio.faults\[0\].mode: must be one of"):
         load_scenario(_write(tmp_path, BASE + "[radio]\nfaults = [{ t_start_s = 1.0, "
                                               "member = 'uav1', mode = 'loud' }]\n"))
+    with pytest.raises(ConfigError, match=r"radio.faults\[0\].when: unknown key \(known: bias_m, "):
+        load_scenario(_write(tmp_path, BASE + "[radio]\nfaults = [{ when = 1.0 }]\n"))
+    with pytest.raises(ConfigError, match=r"bad.toml: radio.faults\[0\].mode: missing"):
+        load_scenario(_write(tmp_path, BASE + "[radio]\nfaults = [{ t_start_s = 1.0, "
+                                              "member = 'uav1' }]\n"))
+    with pytest.raises(ConfigError, match=r"bad.toml: radio.schedule.period: unknown key"):
+        load_scenario(_write(tmp_path, BASE + "[[beacon]]\nid = 'b1'\nposition_n_m = [0, 0, 0]\n"
+                                              "[radio]\nenabled = true\n"
+                                              "[radio.schedule]\ngroups = [['b1']]\n"
+                                              "period = 1.0\n"))
     with pytest.raises(ConfigError, match=r"bad.toml: radio.schedule: missing"):
         load_scenario(_write(tmp_path, BASE + "[[beacon]]\nid = 'b1'\nposition_n_m = [0, 0, 0]\n"
                                               "[radio]\nenabled = true\n"))

@@ -135,7 +135,7 @@ class DetectorConfig:
     model_spread_m: float = 0.03
     gate_chi2: float = 11.34
     ambiguity_chi2: float = 4.0
-    state_min_std_m: float = 0.0
+    state_min_std_m: float = 0.5
     ground_d_m: float | None = None
     ground_tol_m: float = 0.2
     member_margin_m: float = 0.2

@@ -21,7 +21,7 @@ The schedule is pure data: what is active at t depends on t only.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -125,27 +125,6 @@ class RadioFaults:
                 raise InputError(f"RadioFaults entry {i}: mode 'biased' needs params.bias_m")
             out.append(RadioFault(float(t0), None if t1 is None else float(t1), member, mode,
                                   float(params.get("bias_m", 0.0))))
-        return cls(out)
-
-    @classmethod
-    def from_mapping_list(cls, tables: Iterable[Mapping[str, Any]], where: str) -> RadioFaults:
-        """Build from TOML tables ``{t_start_s, t_end_s?, member, mode, bias_m?}``.
-
-        ``where`` (file and table) prefixes every error message.
-        """
-        keys = {"t_start_s", "t_end_s", "member", "mode", "bias_m"}
-        out = []
-        for i, tab in enumerate(tables):
-            unknown = set(tab) - keys
-            if unknown:
-                raise InputError(f"{where}[{i}]: unknown key {sorted(unknown)[0]!r}")
-            try:
-                out.append(RadioFault(float(tab["t_start_s"]), tab.get("t_end_s"),
-                                      tab["member"], tab["mode"], float(tab.get("bias_m", 0.0))))
-            except KeyError as exc:
-                raise InputError(f"{where}[{i}]: missing key {exc.args[0]!r}") from None
-            except InputError as exc:
-                raise InputError(f"{where}[{i}]: {exc}") from None
         return cls(out)
 
     def __len__(self) -> int:

@@ -23,9 +23,8 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 from swarm_relnav.errors import ConfigError, InputError
 from swarm_relnav.wire import valid_id
@@ -103,24 +102,6 @@ class LeapfrogSchedule:
         self._reached: set[str] = set()
         self._reached_leg = 0
         self._last_event_t = -math.inf
-
-    @classmethod
-    def from_mapping(cls, table: Mapping[str, Any], where: str) -> LeapfrogSchedule:
-        """Build from a TOML table ``{groups, period_s?, fixed_anchors?, t0_s?}``.
-
-        ``period_s`` absent means legs end on goal reports only. ``where`` (file
-        and table) prefixes every error; an unknown or missing key is a ConfigError.
-        """
-        unknown = set(table) - {"groups", "period_s", "fixed_anchors", "t0_s"}
-        if unknown:
-            raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r}")
-        if "groups" not in table:
-            raise ConfigError(f"{where}: missing key 'groups'")
-        try:
-            return cls(table["groups"], table.get("period_s"),
-                       fixed_anchors=table.get("fixed_anchors", ()), t0_s=table.get("t0_s", 0.0))
-        except ConfigError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
 
     @property
     def t0_s(self) -> float:
