@@ -32,7 +32,7 @@ import numpy as np
 
 from .earth import LinearGravity, Origin
 from .errors import InputError
-from .rotation import quat_mul_tuple, rotvec_to_quat_tuple
+from .rotation import quat_mul_tuple, quat_rotate_tuple, rotvec_to_quat_tuple
 
 __all__ = [
     "NominalState", "InsState", "NavigationOutputs", "Strapdown", "strapdown_step",
@@ -133,7 +133,6 @@ def strapdown_step(
     p_n, v_n, q_nb, ba_b, bg_b, aux = nom
     px, py, pz = p_n
     vx, vy, vz = v_n
-    qw, qx, qy, qz = q_nb
     abx, aby, abz = ba_b
     gbx, gby, gbz = bg_b
     ax, ay, az = w0[0] - gbx, w0[1] - gby, w0[2] - gbz
@@ -160,13 +159,8 @@ def strapdown_step(
     dbx = (cx + ex) * hT + T2 * (0.5 * t1x + t2x / 3.0 + t3x / 6.0 + t4x / 8.0)
     dby = (cy + ey) * hT + T2 * (0.5 * t1y + t2y / 3.0 + t3y / 6.0 + t4y / 8.0)
     dbz = (cz + ez) * hT + T2 * (0.5 * t1z + t2z / 3.0 + t3z / 6.0 + t4z / 8.0)
-    # dv_n = C_nb(k-1) dv_b, by quaternion rotation v + 2w (u x v) + 2 u x (u x v).
-    ux = 2.0 * (qy * dbz - qz * dby)
-    uy = 2.0 * (qz * dbx - qx * dbz)
-    uz = 2.0 * (qx * dby - qy * dbx)
-    dnx = dbx + qw * ux + (qy * uz - qz * uy)
-    dny = dby + qw * uy + (qz * ux - qx * uz)
-    dnz = dbz + qw * uz + (qx * uy - qy * ux)
+    # dv_n = C_nb(k-1) dv_b
+    dnx, dny, dnz = quat_rotate_tuple(q_nb, dbx, dby, dbz)
     # Rotation of n (with the Earth) over the interval: -T/2 w_ie x dv_n.
     wx, wy, wz = w_ie_n
     dnx, dny, dnz = (

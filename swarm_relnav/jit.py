@@ -11,10 +11,12 @@ Numba invalidates a cached kernel only when its own source file changes, so a ke
 calls only kernels of its own module and reads no arrays of another. Maths that a
 kernel shares with plain code has one implementation, the plain one in its own module;
 the caller passes its result in (`swarm_relnav.fix` takes ``Rz(φs)`` from
-`swarm_relnav.rotation.rot_z`). Inside kernels, matrix products are Numba's ``@``.
+`swarm_relnav.rotation.rot_z`). Inside kernels, matrix products are Numba's ``@``; a
+cross-product matrix of a vector the kernel itself computes (``[rel_g ×]`` in
+`swarm_relnav.fix`) is written out there, as it cannot be passed in.
 
 ``error_model="numpy"``: division follows IEEE 754 (x/0 is ±inf, 0/0 is NaN)
-as in the NumPy code these kernels replace, instead of raising.
+as NumPy does, instead of raising.
 """
 
 from __future__ import annotations

@@ -99,6 +99,18 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
     return -q if q[0] < 0.0 else q
 
 
+def quat_rotate_tuple(q, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """``C_ab v`` for the unit quaternion ``q_ab`` and ``v = (x, y, z)``, without the DCM:
+    ``v + 2w (u × v) + 2 u × (u × v)`` with ``q = [w, u]`` (the strapdown loop's scalar form)."""
+    qw, qx, qy, qz = q
+    ux = 2.0 * (qy * z - qz * y)
+    uy = 2.0 * (qz * x - qx * z)
+    uz = 2.0 * (qx * y - qy * x)
+    return (x + qw * ux + (qy * uz - qz * uy),
+            y + qw * uy + (qz * ux - qx * uz),
+            z + qw * uz + (qx * uy - qy * ux))
+
+
 def quat_to_dcm_tuple(q) -> tuple[float, ...]:
     """The DCM ``C_ab`` of the unit quaternion ``q_ab`` (Groves eq. 2.34), 9 floats row-major.
 

@@ -72,3 +72,12 @@ def test_orthonormalize_projects_onto_rotations():
 def test_zero_quaternion_is_an_error():
     with pytest.raises(ValueError):
         r.quat_normalize([0, 0, 0, 0])
+
+
+def test_quaternion_rotation_of_a_vector_is_the_dcm_product():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = r.quat_normalize(rng.normal(size=4))
+        v = rng.normal(size=3)
+        assert np.allclose(r.quat_rotate_tuple(tuple(q), *v), r.quat_to_dcm(q) @ v,
+                           rtol=0, atol=1e-14)
