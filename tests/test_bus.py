@@ -190,7 +190,7 @@ def test_uav_gets_own_and_unknown_fixes_only(peer_buses):
     for f in fixes:
         a.publish_fix(f)
     wait_until(lambda: sub.delivered >= 2, 5.0, "sub.delivered >= 2")
-    time.sleep(0.2)
+    time.sleep(0.2)                   # not a synchronisation: time for a third to arrive
     assert sorted(r.msg.target for r in sub.drain()) == ["uav1", "unknown"]
 
 
@@ -307,7 +307,7 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
         for _ in range(1, 6):
             a.publish_state(make_state())
         wait_until(lambda: len(samples) == 6, 5.0, "len(samples) == 6")
-        time.sleep(0.2)
+        time.sleep(0.2)               # not a synchronisation: time for a seventh to arrive
         assert sub.delivered == 1                     # decoded only when drained
         assert not any(s.express for s in samples)
         # The ring channel kept the newest three; the two it dropped are a gap.

@@ -62,7 +62,8 @@ def test_config_values_are_checked():
 
 
 def test_a_scan_whose_returns_are_all_ground_or_members_gives_no_fix():
-    """Regression: every return rejected by the ground test left an empty index array."""
+    """A scan whose every return the ground or member test rejects leaves an empty index
+    array: no candidate, no fix, no error."""
     import numpy as np
 
     from swarm_relnav.fix import ObserverPose

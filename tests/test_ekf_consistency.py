@@ -149,8 +149,8 @@ def test_levelling_to_second_order_keeps_the_vertical_bias_honest():
     # First order, the filter carries the curvature term of levelling into the air as a
     # vertical bias error of several of its own sigmas (the fixes of the climb and turn
     # see part of it); second order removes it once the turn has separated the
-    # horizontal bias from the tilt. Measured: 1.06 mg curvature; first order -0.53 mg
-    # (4.9 sigma), second order +0.11 mg (0.9 sigma).
+    # horizontal bias from the tilt. The test prints the curvature and both errors in
+    # sigmas; first order must be off by more than 3 sigma, second order within 2.
     err1, sd1, curvature = _levelled_then_spun(second_order=False)
     err2, sd2, _ = _levelled_then_spun(second_order=True)
     print(f"\ncurvature {curvature * 1e3 / 9.80665:.2f} mg; down-axis bias error "

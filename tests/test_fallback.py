@@ -59,7 +59,7 @@ def test_radio_failure_switches_to_laser_and_back_and_laser_is_what_saves_it(tmp
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [2, 3])
 def test_fallback_rows_hold_on_other_seeds(tmp_path, seed):
-    """DESIGN section 6: RMS after the radio failure <= 1 m, switch <= 1 s (0.5 s measured)."""
+    """DESIGN section 6: RMS after the radio failure <= 1 m, switch <= 1 s."""
     doc = SwarmRunner(load_scenario("leapfrog_fallback"), seed, tmp_path).run().metrics
     timeline = doc["uavs"]["uav1"]["aiding_timeline"]
     t_laser = next(t for t, m in timeline if m == "laser" and t >= 30.0)

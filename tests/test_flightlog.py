@@ -92,8 +92,8 @@ def test_drift_over_outages_is_bounded_and_the_body_frame_matters(flight):
     assert res.fixes_rejected == 0
     # Between outages the filter tracks the fixes to their own noise level.
     assert res.fused_h_err_rms_m < 2.0 * GNSS_STD_H_M * math.sqrt(2.0)
-    # Seeds 1-4 of this flight measured 4.1-10.9 m RMS drift over the outages;
-    # the bound is twice the worst, still far below what a frame error gives.
+    # The bound is twice the worst RMS drift of seeds 1-4 over the outages, still far
+    # below what a frame error gives.
     assert res.drift_rms_m < 22.0
     flu = dataclasses.replace(flight, w_ib_b=flight.w_ib_b * [1, -1, -1],
                               f_b=flight.f_b * [1, -1, -1])

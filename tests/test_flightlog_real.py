@@ -108,7 +108,7 @@ def test_real_flight_drift_and_the_body_frame(real_log):
     assert res.fixes_rejected == 0
     # Between outages the estimate sits within the fixes' own scatter (HDOP 1.3-1.6 x 1.5 m).
     assert res.fused_h_err_rms_m < 4.0
-    # Measured 39.1 and 19.8 m (31.0 m RMS) from this start; the bound leaves 30 %.
+    # The bound is 30 % above the drift this log gives from this start (docs/flightlog.md).
     assert res.drift_rms_m < 40.0
     assert max(res.max_h_err_m) < 51.0
     flu = dataclasses.replace(real_log, w_ib_b=real_log.w_ib_b * [1, -1, -1],
