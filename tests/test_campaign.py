@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -278,6 +279,41 @@ def test_sigint_stops_cleanly_and_the_same_command_resumes(tmp_path):
     assert doc["status"] == "complete" and doc["runs_ok"] == 4
     assert {r["run"] for r in doc["runs"] if r["reused"]} == done
     assert stamps == {n: (out / "runs" / n / "metrics.json").stat().st_mtime_ns for n in done}
+
+
+@pytest.mark.slow
+@pytest.mark.processes
+def test_a_campaign_killed_in_the_middle_resumes(tmp_path):
+    """SIGKILL to the coordinator and its workers (no clean-up of any kind): the same
+    command keeps the runs that finished and redoes the rest."""
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "agents", "campaign", "paper_circle", "--seeds", "1-4",
+           "--duration", "12", "--jobs", "1", "--no-plots", "--out", str(out)]
+    with (tmp_path / "log1").open("w") as log:
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            wait_until(lambda: list(out.glob("runs/*/metrics.json")), 120.0, "a finished run")
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+    wait_until(lambda: not _group_alive(proc.pid), 30.0, "the killed campaign's processes")
+    finished = {p.parent.name for p in out.glob("runs/*/metrics.json")
+                if not json.loads(p.read_text()).get("partial")}
+    assert 1 <= len(finished) < 4
+    again = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stdout + again.stderr
+    doc = json.loads((out / "campaign.json").read_text())
+    assert doc["status"] == "complete" and doc["runs_ok"] == 4
+    assert {r["run"] for r in doc["runs"] if r["reused"]} == finished
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 @pytest.mark.slow
