@@ -126,7 +126,8 @@ def roster(sc: Scenario, sources: Sequence[FixSource] = ()) -> tuple[Identity, .
     Raises
     ------
     ConfigError
-        An agent named ``observer`` or ``router``, or a source whose id is already taken.
+        An agent named ``observer`` or ``router``, a source whose id is already taken, or
+        a radio source named like one of the radio host's anchor sets.
     """
     reserved = {OBSERVER, ROUTER}
     for aid in sc.agent_ids:
@@ -150,9 +151,13 @@ def roster(sc: Scenario, sources: Sequence[FixSource] = ()) -> tuple[Identity, .
         else:
             out.append(_member(b.id, "beacon", s, epoch=True))
     taken = {i.id for i in out} | reserved
+    anchor_sets = set(_anchor_sets(sc)) if sc.radio.enabled else set()
     for src in sources:
         if src.id in taken:
             raise ConfigError(f"--source: id {src.id!r} is already an identity of {sc.name}")
+        if src.kind == RADIO_KIND and src.id in anchor_sets:
+            raise ConfigError(f"--source: {src.id}:{src.kind} would publish as the radio "
+                              f"host's anchor set {src.id!r} of {sc.name}")
         taken.add(src.id)
         out.append(_member(src.id, src.kind, s, (source_fixes_keyexpr(src.kind, src.id, s),),
                            receives=states))

@@ -204,6 +204,46 @@ def test_bad_command_lines_give_one_line_errors(capsys, args, message):
     assert err.startswith(f"swarm-relnav acl: error: {message}") and err.count("\n") == 1
 
 
+def test_out_never_replaces_a_set_unasked_nor_writes_through_a_link(tmp_path, capsys):
+    out = tmp_path / "acl"
+    assert cli_main(["acl", "swarm_large", "--out", str(out)]) == 0
+    first = (out / "zenoh-users.txt").read_text()
+    capsys.readouterr()
+    assert cli_main(["acl", "swarm_large", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "is not empty" in err and err.count("\n") == 1
+    assert (out / "zenoh-users.txt").read_text() == first
+    # --force replaces the set, and the mTLS set leaves no user list of the old one behind
+    assert cli_main(["acl", "swarm_large", "--mtls", "--out", str(out), "--force"]) == 0
+    assert not (out / "zenoh-users.txt").exists() and (out / "router-mtls.json5").exists()
+    # a file no acl --out wrote, or a link planted under a generated name: refused
+    target = tmp_path / "elsewhere.txt"
+    target.write_text("theirs")
+    (out / "zenoh-users.txt").symlink_to(target)
+    capsys.readouterr()
+    assert cli_main(["acl", "swarm_large", "--out", str(out), "--force"]) == 2
+    assert "which no acl --out wrote" in capsys.readouterr().err
+    assert target.read_text() == "theirs"
+    assert cli_main(["acl", "swarm_large", "--force"]) == 2
+    assert "--force goes with --out" in capsys.readouterr().err
+
+
+def test_out_that_cannot_be_created_is_named(capsys):
+    assert cli_main(["acl", "swarm_large", "--out", "/proc/relnav-acl"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("swarm-relnav acl: error: --out: cannot create the folder "
+                          "/proc/relnav-acl") and err.count("\n") == 1
+
+
+def test_a_radio_source_may_not_take_an_anchor_set_id(capsys):
+    sc = load_scenario("swarm_large")
+    anchor_set = next(k.rsplit("/", 1)[1] for i in roster(sc) for k in i.tokens
+                      if "/alive/radio/" in k)
+    assert cli_main(["acl", "swarm_large", "--source", f"{anchor_set}:radio"]) == 2
+    assert "would publish as the radio host's anchor set" in capsys.readouterr().err
+    assert cli_main(["acl", "swarm_large", "--source", f"{anchor_set}:camera"]) == 0
+
+
 def test_out_refuses_a_git_work_tree(tmp_path, capsys):
     (tmp_path / ".git").mkdir()
     assert cli_main(["acl", "swarm_large", "--out", str(tmp_path / "configs")]) == 2

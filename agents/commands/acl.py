@@ -11,12 +11,16 @@ one client configuration per identity (``client-ID.json5``); without
 ``--mtls`` also the user list ``zenoh-users.txt`` with a random password per
 identity, which the router configuration names by its absolute path. Files
 holding a password are created readable by their owner only (mode 0600), and
-DIR may not lie inside a git work tree.
+DIR may not lie inside a git work tree. A DIR that holds anything is refused:
+writing a set into it would replace every password at once. ``--force``
+replaces a set written there before (its ``client-*.json5``, ``router-*.json5``
+and user list; anything else in DIR is still refused).
 """
 
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import os
 import secrets
 import textwrap
@@ -56,6 +60,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     out.add_argument("--out", metavar="DIR",
                      help="write the router config, a client config per identity and (without "
                           "--mtls) the user list with random passwords into DIR")
+    p.add_argument("--force", action="store_true",
+                   help="with --out: replace the set an earlier --out wrote into DIR (every "
+                        "password changes)")
     out.add_argument("--print", dest="print_what", choices=("router", "client", "users"),
                      default="router", help="what to print when there is no --out "
                                             "(default router)")
@@ -112,7 +119,10 @@ def run(args: argparse.Namespace) -> int:
     identities = roster(sc, [FixSource.parse(s) for s in args.source])
     command = _command(args)
     if args.out is not None:
-        return _write_set(Path(args.out), sc.swarm, identities, args.mtls, command)
+        return _write_set(Path(args.out), sc.swarm, identities, args.mtls, command,
+                          force=args.force)
+    if args.force:
+        raise ConfigError("--force goes with --out (it replaces a set written there)")
     if args.print_what == "router":
         text = render(router_config(identities, sc.swarm, mtls=args.mtls),
                       _router_comment(command, identities, args.mtls))
@@ -136,21 +146,50 @@ def _inside_git_work_tree(directory: Path) -> Path | None:
 
 def _write(path: Path, text: str, secret: bool) -> None:
     mode = 0o600 if secret else 0o644
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, mode)
+    # A new file, never through a link someone left in the folder.
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, mode)
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         os.fchmod(f.fileno(), mode)
         f.write(text)
     print(f"wrote {path} (mode {mode:04o})")
 
 
+def _generated(path: Path) -> bool:
+    return path.is_file() and not path.is_symlink() and (
+        path.name == USERS_FILE or fnmatch.fnmatch(path.name, "client-*.json5")
+        or fnmatch.fnmatch(path.name, "router-*.json5"))
+
+
+def _prepare_out(out: Path, force: bool) -> None:
+    """Create ``out``, or empty it of an earlier set (``force``); refuse anything else."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        held = sorted(out.iterdir())
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create the folder {out}: "
+                          f"{exc.strerror or exc}") from None
+    if not held:
+        return
+    if not force:
+        raise ConfigError(f"--out: {out} is not empty; writing a set there would replace "
+                          "every password (choose an empty folder, or --force to replace "
+                          "the set written there)")
+    foreign = [p.name for p in held if not _generated(p)]
+    if foreign:
+        raise ConfigError(f"--out: {out} holds {foreign[0]!r}, which no acl --out wrote; "
+                          "--force replaces only a set written there")
+    for p in held:
+        p.unlink()
+
+
 def _write_set(out: Path, swarm: str, identities: tuple[Identity, ...], mtls: bool,
-               command: str) -> int:
+               command: str, force: bool = False) -> int:
     out = out.resolve()
     repo = _inside_git_work_tree(out)
     if repo is not None:
         raise ConfigError(f"--out: {out} is inside the git work tree {repo}; "
                           "secrets and keys do not belong in a repository")
-    out.mkdir(parents=True, exist_ok=True)
+    _prepare_out(out, force)
     clients = [i for i in identities if i.id != ROUTER]
     if mtls:
         _write(out / "router-mtls.json5",
