@@ -206,14 +206,17 @@ def test_a_source_that_joins_moves_its_bias_not_the_estimate():
 
 def test_fixes_without_the_new_fields_fuse_exactly_as_before():
     """Given the same undeclared fixes, a filter with bias blocks and one without give the
-    same core estimate and covariance, and the same aiding decisions."""
+    same core estimate, the same covariance to rounding (products of matrices of another
+    size may round differently in the last bit, by NumPy version and CPU), and the same
+    aiding decisions."""
     offsets = {("radio", "as4-x"): np.zeros(3), ("laser", "ugv1"): np.array([0.1, 0, 0])}
     with_blocks, e1 = _flight(offsets, t1=8.0, declare=False)
     without, e2 = _flight(offsets, t1=8.0, declare=False, n_bias=0)
     assert without.ekf.layout.names == CORE_LAYOUT.names
     n = CORE_LAYOUT.size
     np.testing.assert_array_equal(with_blocks.ekf.p_n, without.ekf.p_n)
-    np.testing.assert_array_equal(with_blocks.ekf.P[:n, :n], without.ekf.P)
+    np.testing.assert_allclose(with_blocks.ekf.P[:n, :n], without.ekf.P, rtol=1e-12,
+                               atol=1e-12 * float(np.abs(without.ekf.P).max()))
     assert with_blocks.fused == without.fused and with_blocks.timeline == without.timeline
     assert with_blocks.fused["laser"] == 0          # standby kind: tested, not fused
     assert e1 == e2
