@@ -13,6 +13,7 @@ import zenoh
 
 from agents.commands.echo import json_line
 from swarm_relnav.bus import (
+    CONNECT_RETRY,
     ENCODING,
     DropOldestQueue,
     KeyMismatchError,
@@ -123,6 +124,17 @@ def test_config_multicast_off_unless_asked(tmp_path):
     conf = zenoh_config("peer", connect=["tcp/127.0.0.1:9"], config_file=f)
     assert json.loads(conf.get_json("mode")) == "peer"
     assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
+
+
+def test_a_lost_endpoint_is_retried_at_least_once_a_second_unless_the_file_says(tmp_path):
+    retry = json.loads(zenoh_config("client", connect=["tcp/127.0.0.1:9"]).get_json(
+        "connect/retry"))
+    assert retry == CONNECT_RETRY and retry["period_max_ms"] <= 1000
+    f = tmp_path / "z.json5"
+    f.write_text('{connect: {retry: {period_init_ms: 2000, period_max_ms: 8000, '
+                 'period_increase_factor: 2}}}')
+    assert json.loads(zenoh_config(config_file=f).get_json("connect/retry"))[
+        "period_max_ms"] == 8000
 
 
 @pytest.mark.parametrize("kw, needle", [

@@ -4,7 +4,7 @@
 and how (QoS, queues, sequence tracking). See docs/transport.md.
 """
 
-from .config import MODES, check_endpoint, zenoh_config
+from .config import CONNECT_RETRY, MODES, check_endpoint, zenoh_config
 from .keys import (
     ROOT,
     SWARM,
@@ -37,7 +37,7 @@ from .session import ENCODING, QOS, UNNUMBERED, BusCounters, BusError, Qos, Reln
 from .subscription import KeyMismatchError, Received, SeqTracker, Subscription, check_key
 
 __all__ = [
-    "MODES", "check_endpoint", "zenoh_config",
+    "CONNECT_RETRY", "MODES", "check_endpoint", "zenoh_config",
     "ROOT", "SWARM", "UNKNOWN_TARGET", "KeySpaceError", "ParsedKey", "alive_key",
     "alive_subscription_key", "epoch_key", "fix_key", "fix_subscription_keys", "health_key",
     "health_subscription_key", "key_of", "parse_key", "probe_key", "probe_subscription_key",

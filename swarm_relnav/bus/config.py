@@ -4,7 +4,10 @@ Precedence: the JSON5 file (if any) is loaded first, then each option that is
 given overrides it. Multicast scouting is switched off unless ``multicast`` is
 true or the file sets ``scouting/multicast/enabled`` itself: swarm sessions
 find each other by explicit ``connect`` endpoints (or a router), never by
-accident on a shared network.
+accident on a shared network. A lost ``connect`` endpoint is retried every
+0.25 s at first and at least once a second (`CONNECT_RETRY`; Zenoh's own default
+backs off to 4 s), so an agent is back within a second of its router's restart,
+unless the file sets ``connect/retry`` itself.
 """
 
 from __future__ import annotations
@@ -19,11 +22,13 @@ import zenoh
 
 from swarm_relnav.errors import ConfigError, one_line
 
-__all__ = ["MODES", "zenoh_config", "check_endpoint", "zenoh_reason"]
+__all__ = ["MODES", "CONNECT_RETRY", "zenoh_config", "check_endpoint", "zenoh_reason"]
 
 log = logging.getLogger(__name__)
 
 MODES = ("peer", "client", "router")
+#: Zenoh ``connect/retry`` unless the configuration file sets it (module docstring).
+CONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2.0}
 # Zenoh's serde error: JSON error: Message { msg: "...", location: Some(Location { line: 1, ...
 _SERDE_ERROR = re.compile(r'msg: "((?:[^"\\]|\\.)*)", location: Some\(Location \{ line: (\d+), '
                           r'column: (\d+)')
@@ -84,6 +89,8 @@ def zenoh_config(
     if listen:
         _insert(conf, "listen/endpoints", [check_endpoint(e, "--listen") for e in listen],
                 "--listen")
+    if json.loads(conf.get_json("connect/retry")) is None:
+        _insert(conf, "connect/retry", CONNECT_RETRY, "connect/retry")
     if multicast:
         _insert(conf, "scouting/multicast/enabled", True, "--multicast")
     elif json.loads(conf.get_json("scouting/multicast/enabled")) is None:
