@@ -340,6 +340,50 @@ def test_in_a_level_plane_legs_fail_the_chord_test_and_a_uav_passes():
     assert len(fixes) >= 10 and "chord" not in verdicts
 
 
+def test_a_track_that_looked_unlike_a_uav_a_moment_ago_is_no_fix_unless_a_uav_explains_it():
+    """Level scanner, wall behind (learnt in the first second): at one place a leg pair
+    (two 12 cm legs, 0.3 m apart: chord fails) for 0.3 s, then a UAV-sized box for 0.5 s.
+    Unexplained, the box's track is `unsteady` while the legs are less than
+    shape_memory_s behind it; without the
+    memory it is fixed at once; with a UAV's state on it from then on, it is fixed too."""
+    from swarm_relnav.laser.mount import TurretMount
+
+    geom = ScanGeometry.utm30lx()
+    mount = TurretMount(C_ts=np.eye(3))
+    pose = ObserverPose(np.zeros(3), np.eye(3))
+    wall = Cuboid([0.0, 8.0, 0.0], size_m=[16.0, 0.3, 3.0])
+    box = Uav("uav1", [0.2, 3.0, 0.0], [0.0, 0.0, 0.0], (0.0, 0.0, 0.4))
+
+    def targets(t):                    # the first second: the wall alone, learnt
+        if t < 1.0:
+            return []
+        if t < 1.3:
+            return [Cuboid([0.05, 3.0, 0.0], size_m=[0.12, 0.12, 0.8]),
+                    Cuboid([0.35, 3.0, 0.0], size_m=[0.12, 0.12, 0.8])]
+        return [box.box(t)]
+
+    def run(states=False, **cfg):
+        rng = np.random.default_rng(21)
+        det = LaserDetector(geom, DetectorConfig(centre="centroid", publish_unassociated=True,
+                                                 **cfg), mount)
+        fixes, verdicts = [], []
+        for k in range(int(1.8 / geom.scan_period_s)):
+            t = k * geom.scan_period_s
+            scan = simulate_scan(geom, np.eye(3), np.zeros(3), [wall] + targets(t),
+                                 beam=BEAM, rng=rng, t_s=t)
+            fixes += det.process(scan, pose, [box.state(t, 0.3)] if states and t >= 1.3 else [])
+            verdicts += [c.verdict for c in det.last_candidates]
+        return fixes, verdicts
+
+    fixes, verdicts = run()
+    assert fixes == [] and verdicts.count("chord") >= 10 and verdicts.count("unsteady") >= 15
+    fixes, verdicts = run(shape_memory_s=0.0)
+    assert len(fixes) >= 15 and "unsteady" not in verdicts
+    fixes, verdicts = run(states=True)         # the UAV's state arrives with the box
+    assert len(fixes) >= 15 and all(f.target == "uav1" for f in fixes)
+    assert verdicts.count("chord") >= 10 and "unsteady" not in verdicts
+
+
 def test_a_uav_standing_on_the_ground_is_fixed_only_through_its_own_state():
     """The contact tests reject a UAV-sized box on the ground 2 m from a scanner 1 m up,
     unless a UAV's NavState puts it there (a UAV before take-off)."""

@@ -58,6 +58,21 @@ def test_m_of_n_confirmation():
         Confirmer(m=4, n=3)
 
 
+def test_a_group_unlike_a_uav_stamps_its_track_without_counting_as_seen():
+    c = Confirmer(m=2, n=3, radius_m=1.0)
+    p = np.array([[5.0, 0.0, -3.0]])
+    (track, _), = c.update(1, p)
+    assert track.unlike_t_s == -np.inf
+    assert c.update(2, np.empty((0, 3)), p + 0.2, t_s=0.05) == []   # a chord failure nearby
+    assert track.unlike_t_s == 0.05 and track.seen == [1] and track.p_n[0] == 5.2
+    (same, ok), = c.update(3, p + 0.3, t_s=0.075)
+    assert same is track and ok                  # still confirmed by scans 1 and 3
+    c.update(4, np.empty((0, 3)), p + 3.0, t_s=0.1)                 # nowhere near: a new track
+    assert len(c.tracks) == 2 and c.tracks[1].seen == [] and c.tracks[1].unlike_t_s == 0.1
+    c.update(7, np.empty((0, 3)), np.empty((0, 3)), t_s=0.175)
+    assert c.tracks == []                        # unmet for N scans: both dropped
+
+
 def test_association_gate_assignment_and_ambiguity():
     I3 = np.eye(3)
     dets = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])

@@ -168,16 +168,17 @@ DATA = Path(__file__).parent / "data"
 
 @pytest.mark.slow
 @pytest.mark.parametrize("bag, scans, max_fixes", [
-    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 17),
-    ("leg_tracker_negative_2_rear_scan.bag", 435, 1046),
+    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 0),
+    ("leg_tracker_negative_2_rear_scan.bag", 435, 193),
 ])
 def test_real_bags_without_a_uav_give_candidates_and_no_fix_with_a_known_ground(
         tmp_path, capsys, bag, scans, max_fixes):
     """Public bags, no UAV in view (tests/data/README.md), replayed with
     --publish-unassociated so that the likeness tests alone stand between a leg and a fix:
-    with the ground unknown, at most the figures of docs/laser.md ("Real scans"); with the
-    scanner's height known (below min_height_m) none; without UAV states and without
-    --publish-unassociated none either."""
+    with the ground unknown, at most the figures of docs/laser.md ("Real scans"): none on
+    the still scanner, whose leg pairs look like a UAV's cut only now and then
+    (``unsteady``); with the scanner's height known (below min_height_m) none; without UAV
+    states and without --publish-unassociated none either."""
     assert main(["replay", str(DATA / bag), "--out", str(tmp_path / "plain")]) == 0
     assert _rows(tmp_path / "plain" / "fixes.csv") == []
     cands = _rows(tmp_path / "plain" / "candidates.csv")
@@ -190,10 +191,10 @@ def test_real_bags_without_a_uav_give_candidates_and_no_fix_with_a_known_ground(
     assert main(["replay", str(DATA / bag), "--publish-unassociated",
                  "--out", str(tmp_path / "on")]) == 0
     fixes = _rows(tmp_path / "on" / "fixes.csv")
-    assert 0 < len(fixes) <= max_fixes
+    assert len(fixes) <= max_fixes
     assert f"{len(fixes)} fixes" in capsys.readouterr().out
-    assert [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")].count(
-        "fix") == len(fixes)
+    on = [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")]
+    assert on.count("fix") == len(fixes) and on.count("unsteady") >= 17
     assert main(["replay", str(DATA / bag), "--publish-unassociated", "--height", "0.3",
                  "--out", str(tmp_path / "ground")]) == 0
     out = capsys.readouterr().out

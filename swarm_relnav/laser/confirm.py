@@ -3,7 +3,11 @@
 A candidate starts or extends a track when it lies within ``radius_m`` of
 the track's last position (nearest first, one candidate per track per scan).
 A track is confirmed in a scan when it was seen in at least M of the last N
-scans, that one included. Tracks unseen for N scans are dropped.
+scans, that one included. A group that failed a shape test (``unlike``) joins
+a track the same way, after the candidates, and stamps it with the time of
+that failure (`Track.unlike_t_s`), so the detector can refuse a track that
+looked unlike a UAV a moment ago (a walking leg pair passes in a few scans of
+many). Tracks not met by a candidate or an unlike group for N scans are dropped.
 """
 
 from __future__ import annotations
@@ -20,11 +24,17 @@ __all__ = ["Confirmer", "Track"]
 
 @dataclass
 class Track:
-    """A candidate seen in ``seen`` scan numbers, last at ``p_n`` (3,)."""
+    """A candidate seen in ``seen`` scan numbers, last at ``p_n`` (3,).
+
+    ``last_scan``: the latest scan that met it (a candidate or an unlike group);
+    ``unlike_t_s``: the time (s) of its latest unlike group, -inf if none.
+    """
 
     track_id: int
     p_n: np.ndarray
     seen: list[int] = field(default_factory=list)
+    last_scan: int = -1
+    unlike_t_s: float = -math.inf
 
 
 class Confirmer:
@@ -38,37 +48,55 @@ class Confirmer:
         self.tracks: list[Track] = []
         self._next_id = 0
 
-    def update(self, scan_no: int, p_n: np.ndarray) -> list[tuple[Track, bool]]:
-        """Attach the candidates ``p_n`` (K, 3) of scan ``scan_no``.
+    def update(self, scan_no: int, p_n: np.ndarray, unlike_p_n: np.ndarray | None = None,
+               t_s: float = math.nan) -> list[tuple[Track, bool]]:
+        """Attach the candidates ``p_n`` (K, 3) of scan ``scan_no``, then its unlike groups
+        ``unlike_p_n`` (U, 3) at time ``t_s`` (s).
 
         Returns, per candidate, its track and whether the track is confirmed.
         """
-        self.tracks = [t for t in self.tracks if scan_no - t.seen[-1] < self.n]
-        out: list[tuple[Track, bool] | None] = [None] * len(p_n)
-        if len(p_n) and self.tracks:
-            # Greedy nearest pairs first (a handful of candidates and tracks per scan).
-            pts = np.asarray(p_n, dtype=float).tolist()
-            last = [t.p_n.tolist() for t in self.tracks]
-            pairs = sorted((math.dist(p, q), k, j) for k, p in enumerate(pts)
-                           for j, q in enumerate(last))
-            for dist, k, j in pairs:
-                if dist > self.radius_m:
-                    break
-                track = self.tracks[j]
-                if out[k] is not None or track.seen[-1] == scan_no:
-                    continue
-                track.seen.append(scan_no)
-                track.p_n = p_n[k]
-                out[k] = (track, False)
+        self.tracks = [t for t in self.tracks if scan_no - t.last_scan < self.n]
+        out = self._attach(scan_no, p_n)
         for k in range(len(p_n)):
-            if out[k] is None:
-                track = Track(self._next_id, p_n[k], [scan_no])
-                self._next_id += 1
-                self.tracks.append(track)
-                out[k] = (track, False)
+            track = out[k]
+            if track is None:
+                track = out[k] = self._new_track(p_n[k], scan_no)
+            track.seen.append(scan_no)
+        if unlike_p_n is not None and len(unlike_p_n):
+            met = self._attach(scan_no, unlike_p_n)
+            for k, track in enumerate(met):
+                (track or self._new_track(unlike_p_n[k], scan_no)).unlike_t_s = t_s
         result = []
-        for track, _ in out:
+        for track in out:
             del track.seen[:-self.n]
             recent = sum(1 for s in track.seen if scan_no - s < self.n)
             result.append((track, recent >= self.m))
         return result
+
+    def _new_track(self, p_n: np.ndarray, scan_no: int) -> Track:
+        track = Track(self._next_id, p_n, last_scan=scan_no)
+        self._next_id += 1
+        self.tracks.append(track)
+        return track
+
+    def _attach(self, scan_no: int, p_n: np.ndarray) -> list[Track | None]:
+        """Per point, the nearest track within ``radius_m`` not yet met in this scan
+        (greedy, nearest pairs first; a handful of points and tracks per scan), moved to
+        the point; None where there is none."""
+        out: list[Track | None] = [None] * len(p_n)
+        if not len(p_n) or not self.tracks:
+            return out
+        pts = np.asarray(p_n, dtype=float).tolist()
+        last = [t.p_n.tolist() for t in self.tracks]
+        pairs = sorted((math.dist(p, q), k, j) for k, p in enumerate(pts)
+                       for j, q in enumerate(last))
+        for dist, k, j in pairs:
+            if dist > self.radius_m:
+                break
+            track = self.tracks[j]
+            if out[k] is not None or track.last_scan == scan_no:
+                continue
+            track.last_scan = scan_no
+            track.p_n = p_n[k]
+            out[k] = track
+        return out

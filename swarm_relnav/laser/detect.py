@@ -71,13 +71,17 @@ from .targets import UAV_SIZE_M, Cuboid
 __all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
 
 VERDICTS = ("rays", "extent", "hollow", "chord", "concave", "attached", "height",
-            "unconfirmed", "unassociated", "fix")
+            "unconfirmed", "unassociated", "unsteady", "fix")
 """What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
 _QUAT_TOL = 1e-6
 _AXES = np.arange(3)
 _NO_MEMBERS = (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
 _NO_GATES = (np.empty((0, 3)), np.empty(0))
+#: Shape verdicts that mark a track as unlike a UAV for ``shape_memory_s``. Not ``rays``:
+#: a UAV entering or leaving the plane shows too few rays; not ``attached`` or ``height``,
+#: which say where a group is, not what it looks like.
+_UNLIKE = frozenset((GROUP_TOO_LONG, LIKE_HOLLOW, LIKE_CHORD, LIKE_CONCAVE))
 _VERDICT_OF = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent", LIKE_HOLLOW: "hollow",
                LIKE_CHORD: "chord", LIKE_CONCAVE: "concave", LIKE_ATTACHED: "attached",
                LIKE_HEIGHT: "height"}
@@ -95,6 +99,12 @@ class DetectorConfig:
     min_rays_fraction, min_rays_floor : the range-dependent minimum ray count.
     extent_margin_m : slack on the cuboid diagonal for a segment's extent.
     confirm_m, confirm_n, confirm_radius_m : M-of-N confirmation.
+    shape_memory_s : with ``publish_unassociated``, a confirmed track that no UAV's state
+        explains and that failed a shape test (extent, hollow, chord, concave) less than
+        this long ago (s) is ``unsteady``, not a fix: the cut of a UAV crossing the plane
+        looks like one in nearly every scan, a walking leg pair only now and then. A track
+        within a UAV's gate is never held to it (a UAV's cut can fail a test as it enters
+        or leaves the plane). 0 turns the test off.
     centre : "model" or "centroid".
     centroid_spread_m, model_spread_m : in-plane centre-estimate σ of each method.
     gate_chi2, ambiguity_chi2 : association gate and ambiguity margin on d².
@@ -130,6 +140,7 @@ class DetectorConfig:
     confirm_m: int = 2
     confirm_n: int = 3
     confirm_radius_m: float = 1.0
+    shape_memory_s: float = 1.0
     centre: str = "model"
     centroid_spread_m: float = 0.15
     model_spread_m: float = 0.03
@@ -164,9 +175,10 @@ class DetectorConfig:
             if not getattr(self, name) > 0.0:
                 raise InputError(f"DetectorConfig.{name} must be > 0")
         if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0
-                and self.chord_min_fraction >= 0.0 and self.min_height_m >= 0.0):
+                and self.chord_min_fraction >= 0.0 and self.min_height_m >= 0.0
+                and self.shape_memory_s >= 0.0):
             raise InputError("DetectorConfig.ambiguity_chi2, state_min_std_m, "
-                             "chord_min_fraction and min_height_m must be >= 0")
+                             "chord_min_fraction, min_height_m and shape_memory_s must be >= 0")
         if len(self.uav_size_m) != 3 or min(self.uav_size_m) <= 0.0:
             raise InputError("DetectorConfig.uav_size_m must be 3 positive lengths")
 
@@ -511,11 +523,13 @@ class LaserDetector:
         if idx.size < max(cfg.min_rays_floor, 1):
             self._confirmer.update(self._scan_no, np.empty((0, 3)))
             return []
-        cands = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
+        cands, unlike_s = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
         cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
+        unlike_p_n = (p_s_n + unlike_s @ C_ns.T).reshape(-1, 3)
         confirmed = []
         for (rays, cen, k), (track, ok) in zip(
-                cands, self._confirmer.update(self._scan_no, cand_p_n), strict=True):
+                cands, self._confirmer.update(self._scan_no, cand_p_n, unlike_p_n,
+                                              float(scan.t_s)), strict=True):
             if ok:
                 confirmed.append((rays, cen, track, k))
             else:
@@ -537,9 +551,10 @@ class LaserDetector:
 
     def _candidates(self, scan: LaserScan, idx: np.ndarray, sigma_r: np.ndarray,
                     C_ns: np.ndarray, p_s_n: np.ndarray,
-                    gates: tuple[np.ndarray, ...] | None) -> list:
+                    gates: tuple[np.ndarray, ...] | None) -> tuple[list, np.ndarray]:
         """Groups of the returns ``idx`` that pass the size and likeness tests, with their
-        centroid centres and their index in ``last_candidates``.
+        centroid centres and their index in ``last_candidates``; and the mean-range points
+        (U, 3) in frame s of the groups that failed a shape test (`_UNLIKE`).
 
         Lone returns, segmentation, joining of split pieces, the size tests and the
         likeness tests (step 6): `swarm_relnav.laser.segment.classify_groups`.
@@ -555,7 +570,7 @@ class LaserDetector:
             cfg.see_through_max_rays, cfg.background_margin_m,
             math.nan if cfg.ground_d_m is None else cfg.ground_d_m, cfg.min_height_m)
         self.stats.segments += n_segments
-        out = []
+        out, unlike = [], []
         for a, b, code, (mean_r, bearing, size) in zip(g_start.tolist(), g_stop.tolist(),
                                                        verdicts.tolist(), stats.tolist(),
                                                        strict=True):
@@ -568,11 +583,13 @@ class LaserDetector:
                 self.stats.candidates += 1
             if code != LIKE_OK:
                 self._set_verdict(k, _VERDICT_OF[code])
+                if code in _UNLIKE:
+                    unlike.append((mean_r * math.cos(bearing), mean_r * math.sin(bearing), 0.0))
                 continue
             cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
             out.append((rays, cen, k))
-        return out
+        return out, np.array(unlike).reshape(-1, 3)
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
@@ -590,9 +607,13 @@ class LaserDetector:
         fixes = []
         for (rays, cen, track, k), t_fix, geo, j in zip(confirmed, times, chain, match,
                                                          strict=True):
-            if j < 0 and j != AMBIGUOUS and not cfg.publish_unassociated:
-                self._set_verdict(k, "unassociated")
-                continue
+            if j < 0 and j != AMBIGUOUS:
+                if not cfg.publish_unassociated:
+                    self._set_verdict(k, "unassociated")
+                    continue
+                if float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s:
+                    self._set_verdict(k, "unsteady")
+                    continue
             self._set_verdict(k, "fix")
             target = UNKNOWN if j < 0 else states[j].src
             if j >= 0 and cfg.centre == "model":
