@@ -342,10 +342,10 @@ def test_in_a_level_plane_legs_fail_the_chord_test_and_a_uav_passes():
 
 def test_a_track_that_looked_unlike_a_uav_a_moment_ago_is_no_fix_unless_a_uav_explains_it():
     """Level scanner, wall behind (learnt in the first second): at one place a leg pair
-    (two 12 cm legs, 0.3 m apart: chord fails) for 0.3 s, then a UAV-sized box for 0.5 s.
-    Unexplained, the box's track is `unsteady` while the legs are less than
-    shape_memory_s behind it; without the
-    memory it is fixed at once; with a UAV's state on it from then on, it is fixed too."""
+    (two 12 cm legs, 0.3 m apart: chord fails) from 1.0 to 1.3 s, then a UAV-sized box.
+    Unexplained, the box's track is `unsteady` until shape_memory_s (1 s) after the last
+    failure, and fixed after that; the same legs 1.5 m away leave it alone; without the
+    memory it is fixed at once; with a UAV's state on it, it is fixed too."""
     from swarm_relnav.laser.mount import TurretMount
 
     geom = ScanGeometry.utm30lx()
@@ -354,33 +354,38 @@ def test_a_track_that_looked_unlike_a_uav_a_moment_ago_is_no_fix_unless_a_uav_ex
     wall = Cuboid([0.0, 8.0, 0.0], size_m=[16.0, 0.3, 3.0])
     box = Uav("uav1", [0.2, 3.0, 0.0], [0.0, 0.0, 0.0], (0.0, 0.0, 0.4))
 
-    def targets(t):                    # the first second: the wall alone, learnt
-        if t < 1.0:
-            return []
-        if t < 1.3:
-            return [Cuboid([0.05, 3.0, 0.0], size_m=[0.12, 0.12, 0.8]),
-                    Cuboid([0.35, 3.0, 0.0], size_m=[0.12, 0.12, 0.8])]
-        return [box.box(t)]
+    def run(states=False, legs_x=0.05, **cfg):
+        def targets(t):                # the first second: the wall alone, learnt
+            if t < 1.0:
+                return []
+            if t < 1.3:
+                return [Cuboid([legs_x, 3.0, 0.0], size_m=[0.12, 0.12, 0.8]),
+                        Cuboid([legs_x + 0.3, 3.0, 0.0], size_m=[0.12, 0.12, 0.8])]
+            return [box.box(t)]
 
-    def run(states=False, **cfg):
         rng = np.random.default_rng(21)
         det = LaserDetector(geom, DetectorConfig(centre="centroid", publish_unassociated=True,
                                                  **cfg), mount)
         fixes, verdicts = [], []
-        for k in range(int(1.8 / geom.scan_period_s)):
+        for k in range(int(2.8 / geom.scan_period_s)):
             t = k * geom.scan_period_s
             scan = simulate_scan(geom, np.eye(3), np.zeros(3), [wall] + targets(t),
                                  beam=BEAM, rng=rng, t_s=t)
             fixes += det.process(scan, pose, [box.state(t, 0.3)] if states and t >= 1.3 else [])
             verdicts += [c.verdict for c in det.last_candidates]
-        return fixes, verdicts
+        return [f.t for f in fixes], [f.target for f in fixes], verdicts
 
-    fixes, verdicts = run()
-    assert fixes == [] and verdicts.count("chord") >= 10 and verdicts.count("unsteady") >= 15
-    fixes, verdicts = run(shape_memory_s=0.0)
-    assert len(fixes) >= 15 and "unsteady" not in verdicts
-    fixes, verdicts = run(states=True)         # the UAV's state arrives with the box
-    assert len(fixes) >= 15 and all(f.target == "uav1" for f in fixes)
+    t_fix, _, verdicts = run()
+    t_last_chord = 1.3
+    assert verdicts.count("chord") >= 10 and verdicts.count("unsteady") >= 30
+    assert t_fix and min(t_fix) >= t_last_chord - 0.05 + 1.0 and len(t_fix) >= 10
+    t_fix, _, verdicts = run(legs_x=-1.6)      # legs 1.5 m off: another track
+    assert verdicts.count("chord") >= 10 and "unsteady" not in verdicts
+    assert min(t_fix) < 1.45 and len(t_fix) >= 40
+    t_fix, _, verdicts = run(shape_memory_s=0.0)
+    assert min(t_fix) < 1.45 and "unsteady" not in verdicts
+    t_fix, targets, verdicts = run(states=True)  # the UAV's state arrives with the box
+    assert min(t_fix) < 1.45 and set(targets) == {"uav1"}
     assert verdicts.count("chord") >= 10 and "unsteady" not in verdicts
 
 

@@ -64,13 +64,25 @@ def test_a_group_unlike_a_uav_stamps_its_track_without_counting_as_seen():
     (track, _), = c.update(1, p)
     assert track.unlike_t_s == -np.inf
     assert c.update(2, np.empty((0, 3)), p + 0.2, t_s=0.05) == []   # a chord failure nearby
-    assert track.unlike_t_s == 0.05 and track.seen == [1] and track.p_n[0] == 5.2
+    assert track.unlike_t_s == 0.05 and track.seen == [1] and track.p_n[0] == 5.0  # not moved
     (same, ok), = c.update(3, p + 0.3, t_s=0.075)
     assert same is track and ok                  # still confirmed by scans 1 and 3
     c.update(4, np.empty((0, 3)), p + 3.0, t_s=0.1)                 # nowhere near: a new track
     assert len(c.tracks) == 2 and c.tracks[1].seen == [] and c.tracks[1].unlike_t_s == 0.1
     c.update(7, np.empty((0, 3)), np.empty((0, 3)), t_s=0.175)
     assert c.tracks == []                        # unmet for N scans: both dropped
+    with pytest.raises(InputError, match="need the scan time"):
+        c.update(8, np.empty((0, 3)), p)
+
+
+def test_a_candidate_keeps_its_own_track_before_one_of_unlike_groups_alone():
+    c = Confirmer(m=2, n=3, radius_m=1.0)
+    p = np.array([[5.0, 0.0, -3.0]])
+    (track, _), = c.update(1, p)
+    c.update(2, np.empty((0, 3)), p + [1.2, 0.0, 0.0], t_s=0.05)   # clutter 1.2 m away
+    assert len(c.tracks) == 2
+    (same, ok), = c.update(3, p + [0.7, 0.0, 0.0], t_s=0.075)       # nearer the clutter's
+    assert same is track and ok and same.unlike_t_s == -np.inf
 
 
 def test_association_gate_assignment_and_ambiguity():

@@ -169,7 +169,7 @@ DATA = Path(__file__).parent / "data"
 @pytest.mark.slow
 @pytest.mark.parametrize("bag, scans, max_fixes", [
     ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 0),
-    ("leg_tracker_negative_2_rear_scan.bag", 435, 193),
+    ("leg_tracker_negative_2_rear_scan.bag", 435, 242),
 ])
 def test_real_bags_without_a_uav_give_candidates_and_no_fix_with_a_known_ground(
         tmp_path, capsys, bag, scans, max_fixes):

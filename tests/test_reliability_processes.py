@@ -125,7 +125,8 @@ def test_agents_reconnect_by_themselves_after_a_router_restart(tmp_path, spawn):
         assert pr.wait(10.0) == 0
     u = json.loads((out / "metrics-uav1.json").read_text())["uavs"]["uav1"]
     after = _modes_after(u["aiding_timeline"], t_restart)
-    print("router back at", t_restart, "timeline after:", after, "whole:", u["aiding_timeline"], "fused", u["fixes_fused"])
+    print("router back at", t_restart, "timeline after:", after, "whole:",
+          u["aiding_timeline"], "fused", u["fixes_fused"])
     assert any(m == "laser" for _, m in after)
     assert u["pos_err_final_m"] < 1.0
 

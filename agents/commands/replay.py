@@ -16,8 +16,9 @@ and keeps learning, then returns in front of it are segmented, size- and
 likeness-tested and confirmed M of N (`swarm_relnav.laser.detect`). A
 recording has no UAV states, so no candidate is explained by a UAV and none becomes a fix unless
 ``--publish-unassociated`` (then with the target ``unknown`` and a
-``centroid`` centre). ``--out DIR`` writes ``DIR/scans.csv``,
-``DIR/candidates.csv`` (every candidate the segmenter found and the test
+``centroid`` centre, provided its track has not failed a shape test within the
+detector's ``shape_memory_s``: else its verdict is ``unsteady``). ``--out DIR``
+writes ``DIR/scans.csv``, ``DIR/candidates.csv`` (every candidate the segmenter found and the test
 that rejected it, or ``fix``) and ``DIR/fixes.csv`` as it goes: a bad
 message deep in a file ends the run with one line naming it (message index
 or SCIP line) and keeps everything before it. Every bad input (missing

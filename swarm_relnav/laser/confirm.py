@@ -4,10 +4,14 @@ A candidate starts or extends a track when it lies within ``radius_m`` of
 the track's last position (nearest first, one candidate per track per scan).
 A track is confirmed in a scan when it was seen in at least M of the last N
 scans, that one included. A group that failed a shape test (``unlike``) joins
-a track the same way, after the candidates, and stamps it with the time of
-that failure (`Track.unlike_t_s`), so the detector can refuse a track that
-looked unlike a UAV a moment ago (a walking leg pair passes in a few scans of
-many). Tracks not met by a candidate or an unlike group for N scans are dropped.
+the nearest track within ``radius_m`` not met by a candidate in that scan, after
+the candidates, and stamps it with the time of that failure
+(`Track.unlike_t_s`), so the detector can refuse a track that looked unlike a
+UAV a moment ago (a walking leg pair passes in a few scans of many). It moves
+only a track of unlike groups alone; where there is none it starts one. A
+candidate takes a track it has been seen in before one of unlike groups alone,
+so without unlike groups confirmation is what it was without them. Tracks not
+met by a candidate or an unlike group for N scans are dropped.
 """
 
 from __future__ import annotations
@@ -55,15 +59,25 @@ class Confirmer:
 
         Returns, per candidate, its track and whether the track is confirmed.
         """
+        has_unlike = unlike_p_n is not None and len(unlike_p_n) > 0
+        if has_unlike and not math.isfinite(t_s):
+            raise InputError("Confirmer.update: unlike groups need the scan time t_s")
         self.tracks = [t for t in self.tracks if scan_no - t.last_scan < self.n]
-        out = self._attach(scan_no, p_n)
+        seen_before = [t for t in self.tracks if t.seen]
+        out = self._attach(scan_no, p_n, seen_before)
+        rest = [k for k in range(len(p_n)) if out[k] is None]
+        if rest:
+            unlike_only = [t for t in self.tracks if not t.seen]
+            for k, track in zip(rest, self._attach(scan_no, p_n[rest], unlike_only),
+                                strict=True):
+                out[k] = track
         for k in range(len(p_n)):
             track = out[k]
             if track is None:
                 track = out[k] = self._new_track(p_n[k], scan_no)
             track.seen.append(scan_no)
-        if unlike_p_n is not None and len(unlike_p_n):
-            met = self._attach(scan_no, unlike_p_n)
+        if has_unlike:
+            met = self._attach(scan_no, unlike_p_n, self.tracks, move_seen=False)
             for k, track in enumerate(met):
                 (track or self._new_track(unlike_p_n[k], scan_no)).unlike_t_s = t_s
         result = []
@@ -79,24 +93,27 @@ class Confirmer:
         self.tracks.append(track)
         return track
 
-    def _attach(self, scan_no: int, p_n: np.ndarray) -> list[Track | None]:
-        """Per point, the nearest track within ``radius_m`` not yet met in this scan
-        (greedy, nearest pairs first; a handful of points and tracks per scan), moved to
-        the point; None where there is none."""
+    def _attach(self, scan_no: int, p_n: np.ndarray, tracks: list[Track],
+                move_seen: bool = True) -> list[Track | None]:
+        """Per point, the nearest of ``tracks`` within ``radius_m`` not yet met in this scan
+        (greedy, nearest pairs first; a handful of points and tracks per scan), marked met
+        and moved to the point (a track with candidates seen only if ``move_seen``); None
+        where there is none."""
         out: list[Track | None] = [None] * len(p_n)
-        if not len(p_n) or not self.tracks:
+        if not len(p_n) or not tracks:
             return out
         pts = np.asarray(p_n, dtype=float).tolist()
-        last = [t.p_n.tolist() for t in self.tracks]
+        last = [t.p_n.tolist() for t in tracks]
         pairs = sorted((math.dist(p, q), k, j) for k, p in enumerate(pts)
                        for j, q in enumerate(last))
         for dist, k, j in pairs:
             if dist > self.radius_m:
                 break
-            track = self.tracks[j]
+            track = tracks[j]
             if out[k] is not None or track.last_scan == scan_no:
                 continue
             track.last_scan = scan_no
-            track.p_n = p_n[k]
+            if move_seen or not track.seen:
+                track.p_n = p_n[k]
             out[k] = track
         return out

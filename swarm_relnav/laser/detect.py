@@ -102,9 +102,11 @@ class DetectorConfig:
     shape_memory_s : with ``publish_unassociated``, a confirmed track that no UAV's state
         explains and that failed a shape test (extent, hollow, chord, concave) less than
         this long ago (s) is ``unsteady``, not a fix: the cut of a UAV crossing the plane
-        looks like one in nearly every scan, a walking leg pair only now and then. A track
-        within a UAV's gate is never held to it (a UAV's cut can fail a test as it enters
-        or leaves the plane). 0 turns the test off.
+        looks like one in nearly every scan, a walking leg pair only now and then. A
+        candidate associated with a UAV, or ambiguous between two, is never held to it (a
+        UAV's cut can fail a test as it enters or leaves the plane); one that loses its
+        gate's assignment to another candidate is. 0 turns the test off (shape failures
+        then do not reach the confirmation at all).
     centre : "model" or "centroid".
     centroid_spread_m, model_spread_m : in-plane centre-estimate σ of each method.
     gate_chi2, ambiguity_chi2 : association gate and ambiguity margin on d².
@@ -525,7 +527,8 @@ class LaserDetector:
             return []
         cands, unlike_s = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
         cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
-        unlike_p_n = (p_s_n + unlike_s @ C_ns.T).reshape(-1, 3)
+        unlike_p_n = ((p_s_n + unlike_s @ C_ns.T).reshape(-1, 3) if cfg.shape_memory_s > 0.0
+                      else None)
         confirmed = []
         for (rays, cen, k), (track, ok) in zip(
                 cands, self._confirmer.update(self._scan_no, cand_p_n, unlike_p_n,
@@ -611,7 +614,8 @@ class LaserDetector:
                 if not cfg.publish_unassociated:
                     self._set_verdict(k, "unassociated")
                     continue
-                if float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s:
+                if (cfg.shape_memory_s > 0.0
+                        and float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s):
                     self._set_verdict(k, "unsteady")
                     continue
             self._set_verdict(k, "fix")
