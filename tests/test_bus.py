@@ -180,6 +180,20 @@ def test_peer_to_peer_fix(peer_buses):
     assert a.counters().published == 1 and b.counters().delivered == 1
 
 
+def test_wait_matched_on_the_bus_is_false_until_a_subscriber_matches(peer_buses):
+    """Given no subscriber for a UAV's fixes, wait_matched gives up after its timeout; once
+    the UAV subscribes it returns True, and the next publish reaches that subscriber."""
+    a, b = peer_buses
+    fix = make_fix()
+    t0 = time.monotonic()
+    assert not a.wait_matched(fix, 0.1) and time.monotonic() - t0 >= 0.1
+    sub = b.subscribe_fixes(fix.target)
+    assert a.wait_matched(fix, 10.0)
+    a.publish_fix(fix)
+    rec = sub.get(timeout=5)
+    assert rec is not None and rec.msg.seq == 0
+
+
 def test_uav_gets_own_and_unknown_fixes_only(peer_buses):
     a, b = peer_buses
     sub = b.subscribe_fixes("uav1")

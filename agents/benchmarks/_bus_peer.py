@@ -10,6 +10,7 @@ process shares.
   then padding) the callback time per index; for RelnavBus fixes the time
   each was decoded (``Received.t_rx``) and the time the consumer thread took
   it from the queue, per seq.
+- ``raw``: only the raw samples' callback times (a benchmark whose fixes go elsewhere).
 - ``throughput``: counts of fixes, losses and queue drops, first/last times.
 """
 
@@ -43,10 +44,12 @@ def main(mode: str, endpoint: str) -> int:
             raw_rx[struct.unpack_from("<Q", sample.payload.to_bytes())[0]] = t
 
         ctl = session.declare_subscriber(CTL_KEY, lambda s: done.set())
-        raw = session.declare_subscriber(RAW_KEY, on_raw) if mode == "latency" else None
-        sub = bus.subscribe_fixes(TARGET, maxlen=1_000_000)
+        raw = session.declare_subscriber(RAW_KEY, on_raw) if mode != "throughput" else None
+        sub = bus.subscribe_fixes(TARGET, maxlen=1_000_000) if mode != "raw" else None
         print("ready", flush=True)
-        while not done.is_set() or len(sub.queue):
+        if sub is None:
+            done.wait()
+        while sub is not None and (not done.is_set() or len(sub.queue)):
             rec = sub.get(timeout=0.05)
             if rec is None or rec.msg is None:
                 continue

@@ -100,6 +100,62 @@ def _latencies_ms(sent: dict[int, float], received: dict[str, float]) -> list[fl
     return [(t - sent[int(i)]) * 1e3 for i, t in received.items()]
 
 
+class RawLatency:
+    """Raw zenoh-python put -> callback latency, in blocks a caller interleaves with its own.
+
+    ``session`` puts samples on ``bench/raw`` (express, as long as a fix, a uint64 index
+    first) every `LATENCY_PERIOD_S`; a `_bus_peer` process connected to ``endpoint``
+    stamps its callback. The clock starts right before ``Publisher.put``. ``mode`` is the
+    peer's: ``"latency"`` also takes `RelnavBus` fixes, ``"raw"`` only the raw samples.
+    """
+
+    def __init__(self, session: zenoh.Session, endpoint: str, mode: str = "raw") -> None:
+        self.session = session
+        self.sent: dict[int, float] = {}
+        self._pad = bytes(len(encode(_fix(0, 0.0))) - 8)
+        self._peer = _Peer(mode, endpoint)
+        self._pub: zenoh.Publisher | None = None
+
+    def __enter__(self) -> RawLatency:
+        self._peer.__enter__()
+        try:
+            for k in ("bench/raw", "bench/ctl"):
+                _wait_matched(self.session, k)
+            self._pub = self.session.declare_publisher("bench/raw", express=True)
+        except BaseException:
+            self._peer.__exit__()
+            raise
+        return self
+
+    def block(self, n: int) -> None:
+        """Put ``n`` raw samples, paced."""
+        for i in range(len(self.sent), len(self.sent) + n):
+            payload = struct.pack("<Q", i) + self._pad
+            self.sent[i] = time.monotonic()
+            self._pub.put(payload)
+            time.sleep(LATENCY_PERIOD_S)
+
+    def finish(self) -> dict:
+        """Stop the peer; its result (``raw_rx`` and, in ``latency`` mode, the fixes')."""
+        _done(self.session)
+        self.result = self._peer.result()
+        return self.result
+
+    def latencies_ms(self) -> list[float]:
+        """Per raw sample received, put -> callback, ms (after `finish`)."""
+        return _latencies_ms(self.sent, self.result["raw_rx"])
+
+    def row(self) -> Row:
+        """``zenoh_raw_latency_p50``, the reference of the latency targets of the same run."""
+        return Row("zenoh_raw_latency_p50", statistics.median(self.latencies_ms()), "ms", "",
+                   None)
+
+    def __exit__(self, *exc) -> None:
+        if self._pub is not None:
+            self._pub.undeclare()
+        self._peer.__exit__()
+
+
 def _bus_latency() -> list[Row]:
     """One-way put -> decoded latency, fixes through RelnavBus vs raw zenoh puts, interleaved.
 
@@ -110,36 +166,26 @@ def _bus_latency() -> list[Row]:
     ep = f"tcp/127.0.0.1:{_free_port()}"
     conf = zenoh_config("peer", listen=[ep])
     key = fix_key("laser", "ugv1", "uav1")
-    pad = bytes(len(encode(_fix(0, 0.0))) - 8)  # raw payload as long as a fix
-    raw_sent: dict[int, float] = {}
     bus_sent: dict[int, float] = {}
-    with zenoh.open(conf) as session, RelnavBus(session) as bus, _Peer("latency", ep) as peer:
-        for k in (key, "bench/raw", "bench/ctl"):
-            _wait_matched(session, k)
-        raw_pub = session.declare_publisher("bench/raw", express=True)
+    with zenoh.open(conf) as session, RelnavBus(session) as bus, \
+            RawLatency(session, ep, "latency") as raw:
+        _wait_matched(session, key)
         for r in range(LATENCY_ROUNDS):
-            for i in range(r * LATENCY_BLOCK, (r + 1) * LATENCY_BLOCK):
-                payload = struct.pack("<Q", i) + pad
-                raw_sent[i] = time.monotonic()
-                raw_pub.put(payload)
-                time.sleep(LATENCY_PERIOD_S)
+            raw.block(LATENCY_BLOCK)
             for seq in range(r * LATENCY_BLOCK, (r + 1) * LATENCY_BLOCK):
                 fix = _fix(seq, time.monotonic())
                 bus_sent[seq] = time.monotonic()
                 bus.publish_fix(fix)
                 time.sleep(LATENCY_PERIOD_S)
-        _done(session)
-        res = peer.result()
-        raw_pub.undeclare()
-    raw_ms = _latencies_ms(raw_sent, res["raw_rx"])
+        res = raw.finish()
+    raw_row = raw.row()
     bus_ms = _latencies_ms(bus_sent, res["decoded"])
-    raw_p50 = statistics.median(raw_ms)
     p50, p99 = _pct(bus_ms, 50), _pct(bus_ms, 99)
     complete = len(bus_ms) == len(bus_sent) and res["lost"] == 0
     return [
-        Row("zenoh_raw_latency_p50", raw_p50, "ms", "", None),
-        Row("bus_latency_p50", p50, "ms", f"<= 2x raw ({2 * raw_p50:.3f})",
-            complete and p50 <= 2 * raw_p50),
+        raw_row,
+        Row("bus_latency_p50", p50, "ms", f"<= 2x raw ({2 * raw_row.value:.3f})",
+            complete and p50 <= 2 * raw_row.value),
         Row("bus_latency_p99", p99, "ms", "", None),
         Row("bus_consumer_latency_p50", _pct(_latencies_ms(bus_sent, res["consumed"]), 50),
             "ms", "", None),

@@ -55,6 +55,7 @@ ENCODING = "application/msgpack"
 
 #: The ``seq`` to build a message with: `RelnavBus.publish` gives it its number.
 UNNUMBERED = 0
+_MATCH_POLL_S = 0.01
 
 
 @dataclass(frozen=True)
@@ -204,6 +205,21 @@ class RelnavBus:
         with self._lock:
             self.published += 1
         return sent
+
+    def wait_matched(self, msg: Message, timeout_s: float) -> bool:
+        """Wait until a subscriber matches the key ``msg`` is published on; False after
+        ``timeout_s`` (s).
+
+        Declares that key's publisher (as `publish` does), so the match is the one the
+        next ``publish`` of such a message goes through.
+        """
+        pub = self._publisher(key_of(msg, self.swarm), QOS[type(msg)])
+        deadline = time.monotonic() + timeout_s
+        while not pub.matching_status.matching:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(_MATCH_POLL_S)
+        return True
 
     def publish_fix(self, fix: RelativeFix) -> RelativeFix:
         return self.publish(_typed(fix, RelativeFix))
