@@ -62,6 +62,15 @@ class MavlinkImu:
             self.samples += 1
             yield s.t, np.asarray(s.w_ib_b), np.asarray(s.f_b)
 
+    def wait(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` (s) for the bridge's next sample (kept for `until`); True
+        if one came."""
+        s = self.bridge.get_imu(timeout_s)
+        if s is None:
+            return False
+        self._pending.append(s)
+        return True
+
     def _watch(self, t_end_s: float) -> None:
         if self._t_first_call is None:
             self._t_first_call = t_end_s

@@ -29,9 +29,10 @@ The loop steps the agent at multiples of the scenario's ``step_s``. When
 it is behind (a late start, an overloaded machine) it steps straight to
 the current swarm time, at most ``catchup_chunk_s`` of swarm time per
 ``step`` call so a stop request is honoured between chunks. Given an input
-wait (a UAV's fix inbox), it also steps at once, off the grid, when input
-arrives between two steps. It returns at ``duration_s`` or when the stop
-event is set.
+wait (a UAV's fix inbox), it also acts at once, off the grid, when input
+arrives between two steps: it calls the agent's input handler (a UAV's
+``on_input``, else ``step``) with the current swarm time. It returns at
+``duration_s`` or when the stop event is set.
 """
 
 from __future__ import annotations
@@ -250,16 +251,19 @@ class RealtimeLoop:
     catchup_chunk_s : at most this much swarm time per step while behind, s.
     log_every_s : INFO progress line every this much swarm time, s.
     wait_for_input : ``wait(timeout_s) -> bool`` returning True when input arrived (a
-        UAV's fix inbox); between steps the loop then steps at once to the current swarm
-        time, off the ``step_s`` grid, so a fix is fused and sent on without waiting up to
-        one step.
+        UAV's fix inbox); between steps the loop then calls ``on_input`` at once with the
+        current swarm time, off the ``step_s`` grid, so a fix is fused and sent on without
+        waiting up to one step.
+    on_input : what to call on input (default ``step``).
     """
 
     def __init__(self, step: Callable[[float], None], clock: SwarmClock, step_s: float,
                  duration_s: float, stop: threading.Event, *, catchup_chunk_s: float = 1.0,
                  log_every_s: float | None = None, name: str = "agent",
-                 wait_for_input: Callable[[float], bool] | None = None) -> None:
+                 wait_for_input: Callable[[float], bool] | None = None,
+                 on_input: Callable[[float], None] | None = None) -> None:
         self.step = step
+        self.on_input = on_input or step
         self.clock = clock
         self.step_s = step_s
         self.n_steps = int(round(duration_s / step_s))
@@ -308,7 +312,7 @@ class RealtimeLoop:
                     t_now = self.clock.now()
                     if st.t_end_s < t_now < self.n_steps * self.step_s:
                         wall0 = time.monotonic() if wall0 is None else wall0
-                        self.step(t_now)
+                        self.on_input(t_now)
                         st.t_end_s = t_now
                         st.input_steps += 1
                 if self.stop.is_set():

@@ -15,7 +15,11 @@ Its ``reset_counter`` is the filter's resets plus the aiding-source jumps
 
 On the wall clock (``clock`` given, `agents.realtime`), arrival times are
 the bus's receive stamps, and a fix measured after the newest IMU sample
-(the agent is catching up) waits for the step whose IMU reaches it.
+(the agent is catching up) waits for the IMU to reach it. Between two steps
+the loop hands the agent each fix as it arrives (`UavAgent.on_input`): it is
+fused at once, through the filter's delayed fusion if it lies in the past,
+and sent to the autopilot right after; `UavAgent.wait_input` is what the
+loop waits on (the fix inbox, and the IMU source while a fix waits for it).
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ __all__ = ["UavAgent"]
 log = logging.getLogger(__name__)
 
 _ZUPT_EVERY = 20          # stationary updates every 20 IMU samples (10 Hz at 200 Hz)
+_HELD_WAIT_S = 0.05       # longest wait on the IMU source while a fix waits for it, s
 
 
 class UavAgent(Agent):
@@ -71,6 +76,7 @@ class UavAgent(Agent):
         # The simulated IMU of the scenario, or e.g. the autopilot's (`agents.mavlink_imu`).
         self.imu = world.imu(spec.id) if imu_source is None else imu_source
         self.imu_spec = imu_spec_of(spec)
+        self._imu_period_s = 1.0 / self.imu_spec.rate_hz
         n_bias = spec.aiding.max_bias_sources
         self.ekf = InsEkf(self.imu_spec, world.origin, ekf_config, layout=bias_layout(n_bias))
         rng = scenario_rng(sc, seed, f"{spec.id}/init")
@@ -100,17 +106,7 @@ class UavAgent(Agent):
     # ------------------------------------------------------------------ step
     def step(self, t_end_s: float) -> None:
         self.fix_outcomes = []
-        for t, w, f in self.imu.until(t_end_s):
-            self.ekf.propagate(t, w, f)
-            self._n_imu += 1
-            if t < self.spec.takeoff_s:
-                if self._n_imu % _ZUPT_EVERY == 0:
-                    self.ekf.fuse_stationary(t)
-            else:
-                if not self._ins_started:
-                    self._start_ins_only(t)
-                else:
-                    self.ins_only.propagate(t, w, f)
+        self._run_imu(t_end_s)
         # Fixes measured up to now arrive after the IMU reached this instant; the filter
         # fuses each at its own time (delayed fusion).
         self._consume(t_end_s)
@@ -123,7 +119,45 @@ class UavAgent(Agent):
             self._publish_state(self.ekf.t)
         self.publish_health(t_end_s)
 
-    def _consume(self, t_now: float) -> None:
+    def on_input(self, t_now: float) -> None:
+        """On the wall clock, between two steps: act on the fixes that have just arrived.
+
+        Each is fused as it comes and, when fused, sent to the autopilot at once. The IMU
+        runs first only for a fix measured more than the filter's future tolerance after
+        its newest sample (otherwise the next step runs it): the filter extrapolates to a
+        fix up to that tolerance ahead and fuses one from the past at its own time
+        (delayed fusion). States and Health are published by the steps.
+        """
+        self.fix_outcomes = []
+        self._consume(t_now, imu_to_fix=True)
+
+    def wait_input(self, timeout_s: float) -> bool:
+        """Wall clock: wait up to ``timeout_s`` (s) for input to act on; True when some came.
+
+        Input is a fix, or, while a fix waits for the IMU samples that reach its time (an
+        autopilot IMU behind the swarm clock), the IMU source's next sample; a fix that
+        comes meanwhile is seen when that sample, at most one IMU period later, has.
+        """
+        wait_imu = getattr(self.imu, "wait", None)
+        if self._held and wait_imu is not None:
+            return wait_imu(min(timeout_s, _HELD_WAIT_S)) or self.fixes.wait(0.0)
+        return self.fixes.wait(timeout_s)
+
+    def _run_imu(self, t_end_s: float) -> None:
+        """The IMU samples up to ``t_end_s`` through the filter (and the INS-only solution)."""
+        for t, w, f in self.imu.until(t_end_s):
+            self.ekf.propagate(t, w, f)
+            self._n_imu += 1
+            if t < self.spec.takeoff_s:
+                if self._n_imu % _ZUPT_EVERY == 0:
+                    self.ekf.fuse_stationary(t)
+            else:
+                if not self._ins_started:
+                    self._start_ins_only(t)
+                else:
+                    self.ins_only.propagate(t, w, f)
+
+    def _consume(self, t_now: float, imu_to_fix: bool = False) -> None:
         events = []
         while (ev := self.alive.get(timeout=0)) is not None:
             if self.clock is None:
@@ -136,7 +170,11 @@ class UavAgent(Agent):
         batch = self.received(self.fixes)
         if self._held:
             batch, self._held = sorted(self._held + batch, key=delivery_order), []
+        tol = self.ekf.config.future_tolerance_s
         for r in batch:
+            if imu_to_fix and self.ekf.t + tol < r.msg.t:
+                # The samples up to the first one within the tolerance of the fix.
+                self._run_imu(min(r.msg.t - tol + self._imu_period_s, t_now))
             if self._ahead_of_imu(r.msg.t):
                 self._held.append(r)
                 continue

@@ -22,6 +22,7 @@ from agents.realtime import EpochService, RealtimeLoop, SwarmClock, agree_epoch,
 from agents.scenario import load_scenario
 from agents.world import World
 from swarm_relnav.bus import RelnavBus, zenoh_config
+from swarm_relnav.wire import RelativeFix
 from tests.conftest import (
     AGENT_START_RE,
     AGENTS,
@@ -277,6 +278,126 @@ def test_input_between_steps_steps_at_once_off_the_grid():
     assert 0.25 <= off[0] < 0.3                        # at the arrival, not at the next step
     assert stepped == sorted(stepped) and stepped[-1] == pytest.approx(0.5)
     assert len(stepped) == 5 + 1
+
+
+class _LaggingImu:
+    """The scenario's simulated IMU, delivered only up to ``limit_s`` (an autopilot's stream
+    behind the swarm clock); `wait` reports a raised limit as an arrival."""
+
+    def __init__(self, imu, limit_s: float) -> None:
+        self.imu, self.limit_s, self.raised = imu, limit_s, threading.Event()
+
+    def until(self, t_end_s: float):
+        return self.imu.until(min(t_end_s, self.limit_s))
+
+    def wait(self, timeout_s: float) -> bool:
+        if self.raised.wait(timeout_s):
+            self.raised.clear()
+            return True
+        return False
+
+
+@pytest.fixture
+def uav_on_a_clock(peer_buses):
+    """paper_circle's uav1 on bus b with a settable swarm clock and a MAVLink link to a sink;
+    bus a holds ugv1's liveliness token (the laser source wants it) and publishes fixes."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from agents.uav import UavAgent
+    from swarm_relnav.mavlink import BridgeConfig, MavlinkBridge
+
+    a, b = peer_buses
+    sc = load_scenario("paper_circle")
+    world = World(sc, 1)
+    now = [2.0]
+    b.clock = lambda: now[0]       # receive stamps in swarm time, as `agent` sets them
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    bridge = MavlinkBridge(BridgeConfig(url=f"udpout:127.0.0.1:{sock.getsockname()[1]}",
+                                        rate_hz=1.0), clock_s=lambda: now[0]).start()
+    a.declare_alive("ugv", "ugv1")
+
+    def make(imu=None) -> UavAgent:
+        uav = UavAgent(sc.uavs[0], sc, world, b, 1, clock=lambda: now[0], mavlink=bridge,
+                       imu_source=imu)
+        wait_until(lambda: ("ugv", "ugv1") in uav.alive.alive(), 10.0, "ugv1's token")
+        return uav
+
+    def fix_at(t: float):
+        p = world.uav_traj["uav1"].p_n(t)
+        fix = RelativeFix("ugv1", 0, t, "laser", "uav1", p, np.eye(3) * 1e-4, p, np.zeros(3),
+                          10, 1, 0.9, "model")
+        assert a.wait_matched(fix, 10.0)
+        return a.publish_fix(fix)
+
+    def laser_active(uav: UavAgent) -> None:
+        """Fixes on the grid from 3.5 s on, until the manager has switched to laser."""
+        for k in range(20):
+            now[0] = 3.5 + 0.025 * k
+            uav.step(now[0])
+            fix_at(now[0])
+            wait_until(lambda: uav.wait_input(0.1), 10.0, "a fix")
+            uav.on_input(now[0])
+            if uav.aiding.mode == "laser":
+                return
+        raise AssertionError("the UAV never took up its laser fixes")
+
+    try:
+        yield make, fix_at, laser_active, now, world, sock, mavlink2.MAVLink(None)
+    finally:
+        bridge.stop()
+        sock.close()
+
+
+def test_uav_fuses_a_fix_on_arrival_and_sends_odometry_at_once(uav_on_a_clock):
+    """Given a UAV on laser whose IMU ran to its last step (t = 4.0 s), when a fix measured
+    10 ms later arrives at 4.012 s, then on_input fuses it at once without running the IMU
+    to now (the filter extrapolates within its tolerance) and the ODOMETRY of that state
+    goes out; a fix 30 ms ahead of the IMU runs the IMU only to the first sample within
+    tolerance."""
+    make, fix_at, laser_active, now, _, sock, parser = uav_on_a_clock
+    uav = make()
+    laser_active(uav)
+    uav.step(4.0)
+    mavlink_received(sock, parser, 0.1)
+    now[0] = 4.012
+    fix_at(4.010)
+    wait_until(lambda: uav.wait_input(0.1), 10.0, "the fix")
+    uav.on_input(now[0])
+    assert [out.action for _, out in uav.fix_outcomes] == ["fused"]
+    assert uav.ekf.t == pytest.approx(4.0)
+    received = mavlink_received(sock, parser, 0.5)
+    assert any(m.get_type() == "ODOMETRY" and m.time_usec == 4_000_000 for _, m in received)
+
+    now[0] = 4.045
+    fix_at(4.040)
+    wait_until(lambda: uav.wait_input(0.1), 10.0, "the second fix")
+    uav.on_input(now[0])
+    assert [out.action for _, out in uav.fix_outcomes] == ["fused"]
+    tol = uav.ekf.config.future_tolerance_s
+    assert 4.040 - tol <= uav.ekf.t + 1e-9 and uav.ekf.t <= 4.040 - tol + 0.005 + 1e-9
+
+
+def test_uav_waits_on_its_imu_while_a_fix_waits_for_it(uav_on_a_clock):
+    """Given a UAV on laser whose IMU source lags the swarm clock (samples only up to 4.0 s
+    at 4.1 s), when a fix measured at 4.05 s arrives, then it is held; the agent's wait then returns
+    on the IMU's next samples, and the fix is fused once they reach its time."""
+    make, fix_at, laser_active, now, world, _, _ = uav_on_a_clock
+    imu = _LaggingImu(world.imu("uav1"), 4.0)
+    uav = make(imu)
+    laser_active(uav)
+    uav.step(4.0)
+    now[0] = 4.1
+    fix_at(4.05)
+    wait_until(lambda: uav.wait_input(0.1), 10.0, "the fix")
+    uav.on_input(now[0])
+    assert uav.fix_outcomes == [] and len(uav._held) == 1
+    assert not uav.wait_input(0.05)            # no IMU sample, no fix: nothing to act on
+    imu.limit_s = 4.1
+    imu.raised.set()
+    assert uav.wait_input(5.0)
+    uav.on_input(now[0])
+    assert [out.action for _, out in uav.fix_outcomes] == ["fused"] and not uav._held
 
 
 def test_stop_event_ends_the_loop_before_the_epoch():

@@ -198,14 +198,15 @@ class _Recorder:
         for o in self.observers:
             o.published(key, msg)
 
-    def stepper(self, agent):
-        """``agent.step``, followed for a UAV by the trace rows and observer calls of the fixes
-        it handled."""
+    def stepper(self, agent, act=None):
+        """``act`` (default ``agent.step``), followed for a UAV by the trace rows and observer
+        calls of the fixes it handled."""
+        act = agent.step if act is None else act
         if (self.tracer is None and not self.observers) or not isinstance(agent, UavAgent):
-            return agent.step
+            return act
 
-        def step(t_end_s: float) -> None:
-            agent.step(t_end_s)
+        def step(t_s: float) -> None:
+            act(t_s)
             if self.tracer is not None:
                 self.tracer.fusions(agent)
             for o in self.observers:
@@ -318,9 +319,10 @@ def run(args: argparse.Namespace) -> int:
               f"({agreement.source}) speed {args.speed:g}", flush=True)
         if clock.now() > 0.0 and hasattr(agent, "skip_to"):
             agent.skip_to(clock.now())      # a late rover scans from now on
-        wake = agent.fixes.wait if isinstance(agent, UavAgent) else None
+        uav = isinstance(agent, UavAgent)
         loop = RealtimeLoop(rec.stepper(agent), clock, sc.step_s, sc.duration_s, stop,
-                            name=args.id, wait_for_input=wake)
+                            name=args.id, wait_for_input=agent.wait_input if uav else None,
+                            on_input=rec.stepper(agent, agent.on_input) if uav else None)
         st = loop.run()
         rec.finish(agent)
         log.info("%s: %d steps, %d catch-up steps, started %.3f s late, then largest lag "
