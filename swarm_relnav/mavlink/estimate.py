@@ -15,7 +15,7 @@ import numpy as np
 
 from ..ekf import BG_ID, N_STATES, P_ID, PHI_ID, V_ID
 from ..errors import InputError
-from ..rotation import quat_normalize, quat_to_dcm, skew
+from ..rotation import quat_to_dcm_tuple, skew
 
 __all__ = [
     "NavEstimate",
@@ -36,31 +36,30 @@ def _vec(x, name: str, n: int = 3) -> np.ndarray:
 
 
 def _cov(x, name: str) -> np.ndarray:
-    """Validated symmetric PSD 3x3 covariance (checked on plain floats: this runs per estimate).
+    """Validated symmetric PSD 3x3 covariance, returned as its symmetric part ``(A + A^T) / 2``.
 
-    Positive semi-definite iff every principal minor is >= 0 (here within a
-    relative round-off tolerance).
+    Checked on plain floats (this runs four times per estimate): positive
+    semi-definite iff every principal minor is >= 0 (here within a relative
+    round-off tolerance).
     """
     a = np.asarray(x, dtype=float)
     if a.shape != (3, 3):
         raise InputError(f"{name} must be a (3, 3) array, got shape {a.shape}")
-    c = a.tolist()
-    flat = c[0] + c[1] + c[2]
-    if not math.isfinite(sum(flat)):  # a NaN or inf makes the sum non-finite
-        raise InputError(f"{name} must be finite")
-    scale = max(1e-300, max(map(abs, flat)))
-    if max(abs(c[0][1] - c[1][0]), abs(c[0][2] - c[2][0]), abs(c[1][2] - c[2][1])) \
-            > 1e-9 * scale:
-        raise InputError(f"{name} must be symmetric")
+    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = a.tolist()
+    if not math.isfinite(c00 + c01 + c02 + c10 + c11 + c12 + c20 + c21 + c22):
+        raise InputError(f"{name} must be finite")  # a NaN or inf makes the sum non-finite
+    scale = max(1e-300, abs(c00), abs(c01), abs(c02), abs(c10), abs(c11), abs(c12), abs(c20),
+                abs(c21), abs(c22))
     tol = 1e-9 * scale
-    minors2 = (c[0][0] * c[1][1] - c[0][1] * c[1][0], c[0][0] * c[2][2] - c[0][2] * c[2][0],
-               c[1][1] * c[2][2] - c[1][2] * c[2][1])
-    det = (c[0][0] * minors2[2] - c[0][1] * (c[1][0] * c[2][2] - c[1][2] * c[2][0])
-           + c[0][2] * (c[1][0] * c[2][1] - c[1][1] * c[2][0]))
-    if min(c[0][0], c[1][1], c[2][2]) < -tol or min(minors2) < -tol * scale \
+    if max(abs(c01 - c10), abs(c02 - c20), abs(c12 - c21)) > tol:
+        raise InputError(f"{name} must be symmetric")
+    m01, m02, m12 = c00 * c11 - c01 * c10, c00 * c22 - c02 * c20, c11 * c22 - c12 * c21
+    det = c00 * m12 - c01 * (c10 * c22 - c12 * c20) + c02 * (c10 * c21 - c11 * c20)
+    if min(c00, c11, c22) < -tol or min(m01, m02, m12) < -tol * scale \
             or det < -tol * scale * scale:
         raise InputError(f"{name} must be positive semi-definite")
-    return 0.5 * (a + a.T)
+    s01, s02, s12 = 0.5 * (c01 + c10), 0.5 * (c02 + c20), 0.5 * (c12 + c21)
+    return np.array([[c00, s01, s02], [s01, c11, s12], [s02, s12, c22]])
 
 
 @dataclass(frozen=True)
@@ -108,11 +107,14 @@ class NavEstimate:
         object.__setattr__(self, "t_s", t)
         for name in ("p_n", "v_n", "w_ib_b"):
             object.__setattr__(self, name, _vec(getattr(self, name), name))
-        q = _vec(self.q_nb, "q_nb", 4)
-        if abs(np.linalg.norm(q) - 1.0) > 1e-6:
-            raise InputError(f"q_nb must be a unit quaternion, got norm {np.linalg.norm(q)}")
-        object.__setattr__(self, "q_nb", quat_normalize(q))
-        object.__setattr__(self, "C_nb", quat_to_dcm(self.q_nb))
+        w, x, y, z = _vec(self.q_nb, "q_nb", 4).tolist()
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        if abs(norm - 1.0) > 1e-6:
+            raise InputError(f"q_nb must be a unit quaternion, got norm {norm}")
+        k = (1.0 if w >= 0.0 else -1.0) / norm     # one canonical sign: w >= 0
+        q = (w * k, x * k, y * k, z * k)
+        object.__setattr__(self, "q_nb", np.array(q))
+        object.__setattr__(self, "C_nb", np.array(quat_to_dcm_tuple(q)).reshape(3, 3))
         for name in ("P_pos_n", "P_vel_n", "P_att_n", "P_w_b"):
             object.__setattr__(self, name, _cov(getattr(self, name), name))
         if isinstance(self.reset_counter, bool) or int(self.reset_counter) != self.reset_counter \

@@ -99,11 +99,12 @@ def pose_covariance_6(est: NavEstimate) -> np.ndarray:
     return P6
 
 
-def _velocity_covariance_6(est: NavEstimate) -> np.ndarray:
-    P6 = np.zeros((6, 6))
-    P6[:3, :3] = body_velocity_covariance(est.C_nb, est.v_n, est.P_vel_n, est.P_att_n)
-    P6[3:, 3:] = est.P_w_b
-    return P6
+def _block_triangle_21(A: np.ndarray, B: np.ndarray) -> list[float]:
+    """`upper_triangle_21` of the block-diagonal 6x6 matrix ``diag(A, B)`` (A, B: 3x3)."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A.tolist()
+    (b00, b01, b02), (_, b11, b12), (_, _, b22) = B.tolist()
+    return [a00, a01, a02, 0.0, 0.0, 0.0, a11, a12, 0.0, 0.0, 0.0, a22, 0.0, 0.0, 0.0,
+            b00, b01, b02, b11, b12, b22]
 
 
 def heartbeat_fields(active: bool) -> dict:
@@ -134,19 +135,21 @@ def odometry_fields(est: NavEstimate, frame_id: int = MAV_FRAME_LOCAL_NED,
     if frame_id not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD):
         raise InputError(f"odometry frame_id must be LOCAL_NED (1) or LOCAL_FRD (20), "
                          f"got {frame_id}")
-    v_b = est.C_nb.T @ est.v_n
+    vx, vy, vz = (est.C_nb.T @ est.v_n).tolist()
+    x, y, z = est.p_n.tolist()
+    rollspeed, pitchspeed, yawspeed = est.w_ib_b.tolist()
     return {
         "time_usec": time_usec(est.t_s),
         "frame_id": frame_id,
         "child_frame_id": MAV_FRAME_BODY_FRD,
-        "x": float(est.p_n[0]), "y": float(est.p_n[1]), "z": float(est.p_n[2]),
-        "q": [float(c) for c in est.q_nb],
-        "vx": float(v_b[0]), "vy": float(v_b[1]), "vz": float(v_b[2]),
-        "rollspeed": float(est.w_ib_b[0]),
-        "pitchspeed": float(est.w_ib_b[1]),
-        "yawspeed": float(est.w_ib_b[2]),
-        "pose_covariance": upper_triangle_21(pose_covariance_6(est)),
-        "velocity_covariance": upper_triangle_21(_velocity_covariance_6(est)),
+        "x": x, "y": y, "z": z,
+        "q": est.q_nb.tolist(),
+        "vx": vx, "vy": vy, "vz": vz,
+        "rollspeed": rollspeed, "pitchspeed": pitchspeed, "yawspeed": yawspeed,
+        "pose_covariance": _block_triangle_21(est.P_pos_n,
+                                              euler_covariance(est.C_nb, est.P_att_n)),
+        "velocity_covariance": _block_triangle_21(
+            body_velocity_covariance(est.C_nb, est.v_n, est.P_vel_n, est.P_att_n), est.P_w_b),
         "reset_counter": est.reset_counter % 256,
         "estimator_type": estimator_type,
         "quality": quality_percent(est, coast_limit_s),
