@@ -78,6 +78,7 @@ _QUAT_TOL = 1e-6
 _AXES = np.arange(3)
 _NO_MEMBERS = (np.empty((0, 3)), np.empty((0, 3, 3)), np.empty((0, 3)))
 _NO_GATES = (np.empty((0, 3)), np.empty(0))
+_NO_POINTS = np.empty((0, 3))
 #: Shape verdicts that mark a track as unlike a UAV for ``shape_memory_s``. Not ``rays``:
 #: a UAV entering or leaving the plane shows too few rays; not ``attached`` or ``height``,
 #: which say where a group is, not what it looks like.
@@ -527,7 +528,7 @@ class LaserDetector:
             return []
         cands, unlike_s = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
         cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
-        unlike_p_n = ((p_s_n + unlike_s @ C_ns.T).reshape(-1, 3) if cfg.shape_memory_s > 0.0
+        unlike_p_n = (p_s_n + unlike_s @ C_ns.T if len(unlike_s) and cfg.shape_memory_s > 0.0
                       else None)
         confirmed = []
         for (rays, cen, k), (track, ok) in zip(
@@ -592,7 +593,7 @@ class LaserDetector:
             cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
             out.append((rays, cen, k))
-        return out, np.array(unlike).reshape(-1, 3)
+        return out, (np.array(unlike) if unlike else _NO_POINTS)
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
