@@ -32,13 +32,16 @@ def test_an_unreachable_connect_endpoint_is_an_error(command, tmp_path):
 
 @pytest.mark.processes
 def test_connect_timeout_0_waits_for_ever(tmp_path):
-    """Given echo with --connect-timeout 0 and a router that comes up later, echo is still
-    waiting when the router runs, and ends with 0 when stopped. (A client session cannot
-    open before its router does: echo keeps trying.)"""
+    """Given echo with --connect-timeout 0 and a router that comes up later, echo says once
+    that it waits, is still waiting when the router runs, and ends with 0 when stopped. (A
+    client session cannot open before its router does: echo keeps trying.)"""
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
     with ChildProcess([*AGENTS, "echo", "--mode", "client", "--connect", ep,
                        "--connect-timeout", "0"], cwd=tmp_path) as echo:
+        wait_until(lambda: f"waiting for {ep}" in echo.stderr_tail(), 60.0, "echo waiting")
+        assert echo.stderr_tail().splitlines() == [
+            f"swarm-relnav echo: waiting for {ep} (--connect-timeout 0: until one answers)"]
         with ChildProcess([*AGENTS, "router", "--listen", ep], cwd=tmp_path) as router:
             router.expect(r"^router \S+ listening on")
             assert echo.p.poll() is None
