@@ -103,6 +103,11 @@ class UavAgent(Agent):
         self._t_last_fused = -math.inf
         self._held: list = []          # fixes newer than the IMU (wall clock only)
 
+    @property
+    def held_fixes(self) -> int:
+        """Fixes received that wait for the IMU to reach their time (wall clock only)."""
+        return len(self._held)
+
     # ------------------------------------------------------------------ step
     def step(self, t_end_s: float) -> None:
         self.fix_outcomes = []

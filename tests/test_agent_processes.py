@@ -391,13 +391,13 @@ def test_uav_waits_on_its_imu_while_a_fix_waits_for_it(uav_on_a_clock):
     fix_at(4.05)
     wait_until(lambda: uav.wait_input(0.1), 10.0, "the fix")
     uav.on_input(now[0])
-    assert uav.fix_outcomes == [] and len(uav._held) == 1
+    assert uav.fix_outcomes == [] and uav.held_fixes == 1
     assert not uav.wait_input(0.05)            # no IMU sample, no fix: nothing to act on
     imu.limit_s = 4.1
     imu.raised.set()
     assert uav.wait_input(5.0)
     uav.on_input(now[0])
-    assert [out.action for _, out in uav.fix_outcomes] == ["fused"] and not uav._held
+    assert [out.action for _, out in uav.fix_outcomes] == ["fused"] and uav.held_fixes == 0
 
 
 def test_stop_event_ends_the_loop_before_the_epoch():
