@@ -293,13 +293,15 @@ def test_a_campaign_killed_in_the_middle_resumes(tmp_path):
         proc = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
         try:
-            wait_until(lambda: list(out.glob("runs/*/metrics.json")), 120.0, "a finished run")
+            wait_until(lambda: list(out.glob("runs/*/run.json")), 120.0, "a finished run")
         finally:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=30)
     wait_until(lambda: not _group_alive(proc.pid), 30.0, "the killed campaign's processes")
-    finished = {p.parent.name for p in out.glob("runs/*/metrics.json")
-                if not json.loads(p.read_text()).get("partial")}
+    # A run is finished when its run.json, written last, says so (a kill between its
+    # metrics.json and its run.json leaves it to be run again).
+    finished = {p.parent.name for p in out.glob("runs/*/run.json")
+                if json.loads(p.read_text()).get("status") == "ok"}
     assert 1 <= len(finished) < 4
     again = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stdout + again.stderr
