@@ -114,7 +114,9 @@ def open_connected(args: argparse.Namespace, stop: threading.Event | None = None
                 raise
             if timeout and time.monotonic() >= deadline:
                 raise _not_reached(args) from None
-            said = said or _say_waiting(args)
+            if not said:
+                said = True
+                _say_waiting(args)
             if stop.wait(_CLIENT_RETRY_S):
                 return None
             conf = config_from_args(args)     # a Config is consumed by zenoh.open
@@ -149,18 +151,19 @@ def wait_connected(session: zenoh.Session, args: argparse.Namespace,
     while not (list(session.info.peers_zid()) or list(session.info.routers_zid())):
         if timeout and time.monotonic() >= deadline:
             raise _not_reached(args)
-        said = said or _say_waiting(args)
+        if not said:
+            said = True
+            _say_waiting(args)
         if stop.wait(_POLL_S):
             return False
     return True
 
 
-def _say_waiting(args: argparse.Namespace) -> bool:
-    """With ``--connect-timeout 0`` (wait for ever), say once on stderr what is awaited, so
-    that a run waiting for its router is not silent; returns True."""
+def _say_waiting(args: argparse.Namespace) -> None:
+    """With ``--connect-timeout 0`` (wait for ever), say on stderr what is awaited, so that
+    a run waiting for its router is not silent (callers say it once)."""
     if not getattr(args, "connect_timeout", CONNECT_TIMEOUT_S):
         command = getattr(args, "command", None)
         print(f"swarm-relnav{' ' + command if command else ''}: waiting for "
               f"{', '.join(args.connect)} (--connect-timeout 0: until one answers)",
               file=sys.stderr, flush=True)
-    return True

@@ -20,6 +20,7 @@ from swarm_relnav.mavlink.bridge import MavlinkBridge, Ticker
 from swarm_relnav.mavlink.config import BridgeConfig
 from swarm_relnav.mavlink.estimate import (
     NavEstimate,
+    body_velocity_covariance,
     euler_covariance,
     euler_jacobian_n,
     upper_triangle_21,
@@ -108,6 +109,19 @@ def test_odometry_fields_frames_units_and_covariance():
     buf = mav.odometry_encode(**f).pack(mav)
     back = mavlink2.MAVLink(None).decode(bytearray(buf))
     assert back.get_type() == "ODOMETRY" and back.child_frame_id == 12
+
+
+def test_the_covariance_triangles_are_those_of_the_6x6_matrices():
+    """ODOMETRY and VISION_POSITION_ESTIMATE write their triangles without building the
+    6x6 matrices; they are the same numbers, to the bit."""
+    est = make_est()
+    pose = upper_triangle_21(mm.pose_covariance_6(est))
+    assert mm.odometry_fields(est)["pose_covariance"] == pose
+    assert mm.vision_position_estimate_fields(est)["covariance"] == pose
+    P6 = np.zeros((6, 6))
+    P6[:3, :3] = body_velocity_covariance(est.C_nb, est.v_n, est.P_vel_n, est.P_att_n)
+    P6[3:, 3:] = est.P_w_b
+    assert mm.odometry_fields(est)["velocity_covariance"] == upper_triangle_21(P6)
 
 
 def test_quality_and_gps_fix_follow_coasting():

@@ -63,16 +63,13 @@ class Confirmer:
         if has_unlike and not math.isfinite(t_s):
             raise InputError("Confirmer.update: unlike groups need the scan time t_s")
         self.tracks = [t for t in self.tracks if scan_no - t.last_scan < self.n]
+        out = self._attach(scan_no, p_n, [t for t in self.tracks if t.seen])
+        rest = [k for k, track in enumerate(out) if track is None]
         unlike_only = [t for t in self.tracks if not t.seen]
-        if unlike_only:
-            out = self._attach(scan_no, p_n, [t for t in self.tracks if t.seen])
-            rest = [k for k in range(len(p_n)) if out[k] is None]
-            if rest:
-                for k, track in zip(rest, self._attach(scan_no, p_n[rest], unlike_only),
-                                    strict=True):
-                    out[k] = track
-        else:
-            out = self._attach(scan_no, p_n, self.tracks)
+        if rest and unlike_only:
+            for k, track in zip(rest, self._attach(scan_no, p_n[rest], unlike_only),
+                                strict=True):
+                out[k] = track
         for k in range(len(p_n)):
             track = out[k]
             if track is None:

@@ -615,8 +615,7 @@ class LaserDetector:
                 if not cfg.publish_unassociated:
                     self._set_verdict(k, "unassociated")
                     continue
-                if (cfg.shape_memory_s > 0.0
-                        and float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s):
+                if float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s:
                     self._set_verdict(k, "unsteady")
                     continue
             self._set_verdict(k, "fix")

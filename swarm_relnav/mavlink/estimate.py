@@ -15,7 +15,7 @@ import numpy as np
 
 from ..ekf import BG_ID, N_STATES, P_ID, PHI_ID, V_ID
 from ..errors import InputError
-from ..rotation import quat_to_dcm_tuple, skew
+from ..rotation import quat_normalize, quat_to_dcm, skew
 
 __all__ = [
     "NavEstimate",
@@ -107,14 +107,13 @@ class NavEstimate:
         object.__setattr__(self, "t_s", t)
         for name in ("p_n", "v_n", "w_ib_b"):
             object.__setattr__(self, name, _vec(getattr(self, name), name))
-        w, x, y, z = _vec(self.q_nb, "q_nb", 4).tolist()
+        q = _vec(self.q_nb, "q_nb", 4)
+        w, x, y, z = q.tolist()
         norm = math.sqrt(w * w + x * x + y * y + z * z)
         if abs(norm - 1.0) > 1e-6:
             raise InputError(f"q_nb must be a unit quaternion, got norm {norm}")
-        k = (1.0 if w >= 0.0 else -1.0) / norm     # one canonical sign: w >= 0
-        q = (w * k, x * k, y * k, z * k)
-        object.__setattr__(self, "q_nb", np.array(q))
-        object.__setattr__(self, "C_nb", np.array(quat_to_dcm_tuple(q)).reshape(3, 3))
+        object.__setattr__(self, "q_nb", quat_normalize(q))
+        object.__setattr__(self, "C_nb", quat_to_dcm(self.q_nb))
         for name in ("P_pos_n", "P_vel_n", "P_att_n", "P_w_b"):
             object.__setattr__(self, name, _cov(getattr(self, name), name))
         if isinstance(self.reset_counter, bool) or int(self.reset_counter) != self.reset_counter \

@@ -18,7 +18,7 @@ import numpy as np
 from ..earth import Origin
 from ..errors import InputError
 from ..rotation import dcm_to_euler
-from .estimate import NavEstimate, body_velocity_covariance, euler_covariance, upper_triangle_21
+from .estimate import NavEstimate, body_velocity_covariance, euler_covariance
 
 __all__ = [
     "MAV_TYPE_ONBOARD_CONTROLLER",
@@ -107,6 +107,11 @@ def _block_triangle_21(A: np.ndarray, B: np.ndarray) -> list[float]:
             b00, b01, b02, b11, b12, b22]
 
 
+def _pose_triangle_21(est: NavEstimate) -> list[float]:
+    """`upper_triangle_21` of `pose_covariance_6`, without building the 6x6 matrix."""
+    return _block_triangle_21(est.P_pos_n, euler_covariance(est.C_nb, est.P_att_n))
+
+
 def heartbeat_fields(active: bool) -> dict:
     """HEARTBEAT of an onboard companion: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID.
 
@@ -146,8 +151,7 @@ def odometry_fields(est: NavEstimate, frame_id: int = MAV_FRAME_LOCAL_NED,
         "q": est.q_nb.tolist(),
         "vx": vx, "vy": vy, "vz": vz,
         "rollspeed": rollspeed, "pitchspeed": pitchspeed, "yawspeed": yawspeed,
-        "pose_covariance": _block_triangle_21(est.P_pos_n,
-                                              euler_covariance(est.C_nb, est.P_att_n)),
+        "pose_covariance": _pose_triangle_21(est),
         "velocity_covariance": _block_triangle_21(
             body_velocity_covariance(est.C_nb, est.v_n, est.P_vel_n, est.P_att_n), est.P_w_b),
         "reset_counter": est.reset_counter % 256,
@@ -163,7 +167,7 @@ def vision_position_estimate_fields(est: NavEstimate) -> dict:
         "usec": time_usec(est.t_s),
         "x": float(est.p_n[0]), "y": float(est.p_n[1]), "z": float(est.p_n[2]),
         "roll": float(roll), "pitch": float(pitch), "yaw": float(yaw),
-        "covariance": upper_triangle_21(pose_covariance_6(est)),
+        "covariance": _pose_triangle_21(est),
         "reset_counter": est.reset_counter % 256,
     }
 
