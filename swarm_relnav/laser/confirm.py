@@ -31,7 +31,8 @@ class Track:
     """A candidate seen in ``seen`` scan numbers, last at ``p_n`` (3,).
 
     ``last_scan``: the latest scan that met it (a candidate or an unlike group);
-    ``unlike_t_s``: the time (s) of its latest unlike group, -inf if none.
+    ``unlike_t_s``: the time (s) of its latest unlike group, -inf if none;
+    ``first_t_s``: the time (s) of the scan that started it (NaN if not given).
     """
 
     track_id: int
@@ -39,6 +40,7 @@ class Track:
     seen: list[int] = field(default_factory=list)
     last_scan: int = -1
     unlike_t_s: float = -math.inf
+    first_t_s: float = math.nan
 
 
 class Confirmer:
@@ -55,7 +57,8 @@ class Confirmer:
     def update(self, scan_no: int, p_n: np.ndarray, unlike_p_n: np.ndarray | None = None,
                t_s: float = math.nan) -> list[tuple[Track, bool]]:
         """Attach the candidates ``p_n`` (K, 3) of scan ``scan_no``, then its unlike groups
-        ``unlike_p_n`` (U, 3) at time ``t_s`` (s).
+        ``unlike_p_n`` (U, 3) at time ``t_s`` (s; needed with unlike groups, and for
+        `Track.first_t_s`).
 
         Returns, per candidate, its track and whether the track is confirmed.
         """
@@ -73,12 +76,12 @@ class Confirmer:
         for k in range(len(p_n)):
             track = out[k]
             if track is None:
-                track = out[k] = self._new_track(p_n[k], scan_no)
+                track = out[k] = self._new_track(p_n[k], scan_no, t_s)
             track.seen.append(scan_no)
         if has_unlike:
             met = self._attach(scan_no, unlike_p_n, self.tracks, move_seen=False)
             for k, track in enumerate(met):
-                (track or self._new_track(unlike_p_n[k], scan_no)).unlike_t_s = t_s
+                (track or self._new_track(unlike_p_n[k], scan_no, t_s)).unlike_t_s = t_s
         result = []
         for track in out:
             del track.seen[:-self.n]
@@ -86,8 +89,8 @@ class Confirmer:
             result.append((track, recent >= self.m))
         return result
 
-    def _new_track(self, p_n: np.ndarray, scan_no: int) -> Track:
-        track = Track(self._next_id, p_n, last_scan=scan_no)
+    def _new_track(self, p_n: np.ndarray, scan_no: int, t_s: float) -> Track:
+        track = Track(self._next_id, p_n, last_scan=scan_no, first_t_s=t_s)
         self._next_id += 1
         self.tracks.append(track)
         return track

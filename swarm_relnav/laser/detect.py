@@ -55,6 +55,7 @@ from .confirm import Confirmer
 from .geometry import ScanGeometry
 from .mount import TurretMount
 from .scan import LaserScan
+from .scenemap import SceneMap
 from .segment import (
     GROUP_TOO_FEW_RAYS,
     GROUP_TOO_LONG,
@@ -71,7 +72,7 @@ from .targets import UAV_SIZE_M, Cuboid
 __all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
 
 VERDICTS = ("rays", "extent", "hollow", "chord", "concave", "attached", "height",
-            "unconfirmed", "unassociated", "unsteady", "fix")
+            "unconfirmed", "unassociated", "unsteady", "young", "static", "fix")
 """What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
 _QUAT_TOL = 1e-6
@@ -125,6 +126,16 @@ class DetectorConfig:
         return from behind it (random readings); a longer run makes it hollow.
     min_height_m : least height (m) above the known ground of a UAV's hits.
     publish_unassociated : fix (as ``unknown``) detections no UAV explains.
+    moving_min_age_s : with ``publish_unassociated``, on a moving UGV (the background model
+        is then reset), a confirmed track no UAV explains is ``young``, not a fix, until it
+        is this old (s): every surface that comes into view is new, and the scene map below
+        needs to see it for a while to call it static. 0 turns the test off.
+    scene_voxel_m, scene_parallax_m, scene_parallax_s, scene_forget_s, static_min_share :
+        with ``publish_unassociated``, the static scene in n (module `scenemap`, learnt from
+        every scan; a voxel is static after ``absorb_s``, or after ``scene_parallax_s`` once
+        its returns have moved ``scene_parallax_m`` in the scanner's frame); on a moving
+        UGV a confirmed track no UAV explains is ``static``, not a fix, when at least
+        ``static_min_share`` of its returns lie in it.
     moved_m, moved_rad : drift from the background's pose that resets it.
     still_step_m, still_step_rad : largest step between scans of a UGV standing still.
     """
@@ -168,6 +179,12 @@ class DetectorConfig:
     see_through_max_rays: int = 3
     min_height_m: float = 0.5
     publish_unassociated: bool = False
+    moving_min_age_s: float = 1.0
+    scene_voxel_m: float = 0.1
+    scene_parallax_m: float = 0.3
+    scene_parallax_s: float = 0.25
+    scene_forget_s: float = 30.0
+    static_min_share: float = 0.3
 
     def __post_init__(self) -> None:
         if self.centre not in ("model", "centroid"):
@@ -179,9 +196,15 @@ class DetectorConfig:
                 raise InputError(f"DetectorConfig.{name} must be > 0")
         if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0
                 and self.chord_min_fraction >= 0.0 and self.min_height_m >= 0.0
-                and self.shape_memory_s >= 0.0):
+                and self.shape_memory_s >= 0.0 and self.moving_min_age_s >= 0.0
+                and self.scene_parallax_s >= 0.0):
             raise InputError("DetectorConfig.ambiguity_chi2, state_min_std_m, "
-                             "chord_min_fraction, min_height_m and shape_memory_s must be >= 0")
+                             "chord_min_fraction, min_height_m, shape_memory_s, "
+                             "moving_min_age_s and scene_parallax_s must be >= 0")
+        if not (self.scene_voxel_m > 0.0 and self.scene_parallax_m > 0.0
+                and self.scene_forget_s > 0.0 and 0.0 < self.static_min_share <= 1.0):
+            raise InputError("DetectorConfig.scene_voxel_m, scene_parallax_m and "
+                             "scene_forget_s must be > 0, static_min_share in (0, 1]")
         if len(self.uav_size_m) != 3 or min(self.uav_size_m) <= 0.0:
             raise InputError("DetectorConfig.uav_size_m must be 3 positive lengths")
 
@@ -389,6 +412,9 @@ class LaserDetector:
         self._background = BackgroundModel(geometry.n_rays, config.background_bins,
                                            config.learn_scans, config.background_alpha,
                                            config.background_margin_m, config.absorb_s)
+        self._scene = (SceneMap(config.scene_voxel_m, config.absorb_s, config.scene_parallax_m,
+                                config.scene_parallax_s, 3, config.scene_forget_s)
+                       if config.publish_unassociated else None)
         self._bg_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._half = 0.5 * np.array(config.uav_size_m)
@@ -403,6 +429,8 @@ class LaserDetector:
         self._cand_rows: list[tuple] = []       # (t_s, range_m, bearing_rad, size_m, n_rays)
         self._verdicts: list[str] = []
         self._scan_no = 0
+        self._moving = False
+        self._scan_frame: tuple[np.ndarray, np.ndarray] = (np.eye(3), np.zeros(3))
         self._sigma_theta = geometry.dtheta_rad / math.sqrt(12.0)
 
     # -- helpers -------------------------------------------------------------------
@@ -483,6 +511,17 @@ class LaserDetector:
         members : sequence of Cuboid
             Other swarm members that are not targets (rovers), to reject.
         """
+        fixes = self._process(scan, pose, uav_states, members)
+        if self._scene is not None:                  # every return, after this scan's tests
+            r = scan.ranges_m
+            ok = np.flatnonzero(r < self.geometry.range_max_m - self.config.max_range_tol_m)
+            C_ns, p_s_n = self._scan_frame
+            self._scene.add(p_s_n + (r[ok, None] * self.geometry.dirs_s[ok]) @ C_ns.T,
+                            float(scan.t_s), C_ns, p_s_n)
+        return fixes
+
+    def _process(self, scan: LaserScan, pose: ObserverPose, uav_states: Sequence[NavState],
+                 members: Sequence[Cuboid]) -> list[RelativeFix]:
         cfg = self.config
         geom = self.geometry
         self.stats.scans += 1
@@ -497,8 +536,9 @@ class LaserDetector:
         r = scan.ranges_m
         sigma_r = _range_sigma(r, cfg.sigma_switch_m, cfg.sigma_near_m, cfg.sigma_far_m)
         fg = self._all_rays
-        C_ns, p_s_n = pose.scanner_pose(self.mount)
-        still = cfg.background and self._stationary(pose)
+        C_ns, p_s_n = self._scan_frame = pose.scanner_pose(self.mount)
+        self._moving = not self._stationary(pose)
+        still = cfg.background and not self._moving
         gates, protect = None, None
         if states:
             p0, v, t0, _, radius = self._stacked(states)
@@ -617,6 +657,15 @@ class LaserDetector:
                     continue
                 if float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s:
                     self._set_verdict(k, "unsteady")
+                    continue
+                if (self._moving and cfg.moving_min_age_s > 0.0
+                        and float(scan.t_s) - track.first_t_s < cfg.moving_min_age_s):
+                    self._set_verdict(k, "young")
+                    continue
+                if self._scene is not None and self._moving and self._scene.static_share(
+                        p_s_n + (r[rays, None] * geom.dirs_s[rays]) @ C_ns.T,
+                        float(scan.t_s), C_ns, p_s_n) >= cfg.static_min_share:
+                    self._set_verdict(k, "static")
                     continue
             self._set_verdict(k, "fix")
             target = UNKNOWN if j < 0 else states[j].src
