@@ -47,6 +47,19 @@ def test_scip_statistics_and_csv(tmp_path, capsys):
         rows = list(csv.DictReader(fh))
     assert [float(r["median_m"]) for r in rows] == [2.0, 2.001, 2.002]
     assert rows[1]["returns"] == "1081" and float(rows[1]["t_s"]) == pytest.approx(1.025)
+    # every ray at 2 m, a round room: the match cannot fix a turn (it leaves that direction
+    # at its guess), and the scanner stays where it started
+    assert {(r["pose"], r["pose_x_m"], r["pose_y_m"]) for r in rows} == {("still", "0.0", "0.0")}
+    assert (tmp_path / "out" / "scene.png").is_file()
+
+
+def test_a_detector_key_that_does_not_exist_is_one_line_before_any_scan(tmp_path, capsys):
+    capture = tmp_path / "run.scip"
+    capture.write_bytes(_scip_capture())
+    assert main(["replay", str(capture), "--set", "moving_min_age=1"]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and "moving_min_age: unknown key" in cap.err
+    assert cap.err.count("\n") == 1
 
 
 def test_bag_statistics(tmp_path, capsys):
@@ -149,6 +162,7 @@ def test_a_bad_message_deep_in_a_bag_keeps_every_row_before_it(tmp_path, capsys)
     assert "3 scans from" in cap.out
     assert [r["scan"] for r in _rows(tmp_path / "out" / "scans.csv")] == ["0", "1", "2"]
     assert _rows(tmp_path / "out" / "candidates.csv") == []
+    assert (tmp_path / "out" / "scene.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_a_missing_file_prints_no_table_header(tmp_path, capsys):
@@ -167,22 +181,33 @@ DATA = Path(__file__).parent / "data"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("bag, scans, max_fixes", [
-    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, 0),
-    ("leg_tracker_negative_2_rear_scan.bag", 435, 242),
+@pytest.mark.parametrize("bag, scans, moving", [
+    ("leg_tracker_demo_stationary_simple_environment.bag", 1265, False),
+    ("leg_tracker_negative_2_rear_scan.bag", 435, True),
 ])
-def test_real_bags_without_a_uav_give_candidates_and_no_fix_with_a_known_ground(
-        tmp_path, capsys, bag, scans, max_fixes):
+def test_real_bags_without_a_uav_give_candidates_and_no_fix(tmp_path, capsys, bag, scans,
+                                                             moving):
     """Public bags, no UAV in view (tests/data/README.md), replayed with
-    --publish-unassociated so that the likeness tests alone stand between a leg and a fix:
-    with the ground unknown, at most the figures of docs/laser.md ("Real scans"): none on
-    the still scanner, whose leg pairs look like a UAV's cut only now and then
-    (``unsteady``); with the scanner's height known (below min_height_m) none; without UAV
-    states and without --publish-unassociated none either."""
+    --publish-unassociated so that the likeness, motion and scene tests alone stand between a
+    leg or a piece of furniture and a fix: no fix with the ground unknown (docs/laser.md,
+    "Real scans"), none with the scanner's height known (below min_height_m), none without
+    UAV states and without --publish-unassociated. The still scanner's leg pairs look like a
+    UAV's cut only now and then (``unsteady``); the driving robot, whose pose comes from
+    scan matching, sees its furniture as ``young`` or ``static``, and taken as standing
+    still (``--pose still``, the replay before scan matching) it makes the fixes of
+    docs/laser.md."""
     assert main(["replay", str(DATA / bag), "--out", str(tmp_path / "plain")]) == 0
     assert _rows(tmp_path / "plain" / "fixes.csv") == []
     cands = _rows(tmp_path / "plain" / "candidates.csv")
-    assert len(_rows(tmp_path / "plain" / "scans.csv")) == scans
+    scan_rows = _rows(tmp_path / "plain" / "scans.csv")
+    assert len(scan_rows) == scans
+    poses = [r["pose"] for r in scan_rows]
+    if moving:
+        assert poses.count("moving") > 400
+    else:                                       # held at the origin, exactly
+        assert set(poses) <= {"still", "lost"} and {(r["pose_x_m"], r["pose_y_m"],
+                                                     r["pose_yaw_deg"]) for r in scan_rows} \
+            == {("0.0", "0.0", "0.0")}
     assert {c["verdict"] for c in cands} <= {"rays", "extent", "chord", "hollow", "concave",
                                              "attached", "unconfirmed", "unassociated"}
     assert sum(c["verdict"] == "chord" for c in cands) > 1000     # legs are too narrow
@@ -190,11 +215,16 @@ def test_real_bags_without_a_uav_give_candidates_and_no_fix_with_a_known_ground(
     capsys.readouterr()
     assert main(["replay", str(DATA / bag), "--publish-unassociated",
                  "--out", str(tmp_path / "on")]) == 0
-    fixes = _rows(tmp_path / "on" / "fixes.csv")
-    assert len(fixes) <= max_fixes
-    assert f"{len(fixes)} fixes" in capsys.readouterr().out
+    assert ", 0 fixes (0.000 per scan)" in capsys.readouterr().out
+    assert _rows(tmp_path / "on" / "fixes.csv") == []
     on = [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")]
-    assert on.count("fix") == len(fixes) and on.count("unsteady") >= 17
+    assert on.count("unsteady") >= 17
+    if moving:
+        assert on.count("young") > 50 and on.count("static") > 100
+        assert main(["replay", str(DATA / bag), "--publish-unassociated", "--pose", "still",
+                     "--out", str(tmp_path / "still")]) == 0
+        assert len(_rows(tmp_path / "still" / "fixes.csv")) == 242
+        capsys.readouterr()
     assert main(["replay", str(DATA / bag), "--publish-unassociated", "--height", "0.3",
                  "--out", str(tmp_path / "ground")]) == 0
     out = capsys.readouterr().out
