@@ -65,7 +65,7 @@ def test_scan_matching_follows_a_drive_through_a_room():
     matcher = ScanMatcher(GEOM.theta_rad, GEOM.range_min_m, GEOM.range_max_m)
     errors = []
     for t, x, y, yaw in _path(60):
-        pose = matcher.update(_scan(x, y, yaw, ROOM, rng, t).ranges_m)
+        pose = matcher.update(_scan(x, y, yaw, ROOM, rng, t).ranges_m, t)
         errors.append((math.hypot(pose.x_m - x, pose.y_m - y),
                        abs(math.remainder(pose.yaw_rad - yaw, math.tau)), pose.state))
     dist, dyaw, states = zip(*errors, strict=True)
@@ -79,7 +79,7 @@ def test_a_still_scanner_is_held_exactly_at_the_origin_while_things_move_in_fron
     matcher = ScanMatcher(GEOM.theta_rad, GEOM.range_min_m, GEOM.range_max_m)
     for k in range(40):
         walker = Cuboid(np.array([1.0 + 0.1 * k, -1.0 + 0.05 * k, 0.0]), size_m=(0.3, 0.5, 1.0))
-        pose = matcher.update(_scan(0.0, 0.0, 0.0, [*ROOM, walker], rng, 0.1 * k).ranges_m)
+        pose = matcher.update(_scan(0.0, 0.0, 0.0, [*ROOM, walker], rng).ranges_m, 0.1 * k)
         assert (pose.x_m, pose.y_m, pose.yaw_rad) == (0.0, 0.0, 0.0)
         assert pose.state == "still"
 
@@ -87,27 +87,52 @@ def test_a_still_scanner_is_held_exactly_at_the_origin_while_things_move_in_fron
 def test_a_scan_without_returns_is_lost_and_a_still_scanner_stays_put():
     rng = np.random.default_rng(3)
     matcher = ScanMatcher(GEOM.theta_rad, GEOM.range_min_m, GEOM.range_max_m)
-    matcher.update(_scan(0.0, 0.0, 0.0, ROOM, rng).ranges_m)
-    pose = matcher.update(np.full(GEOM.n_rays, np.nan))
+    matcher.update(_scan(0.0, 0.0, 0.0, ROOM, rng).ranges_m, 0.0)
+    pose = matcher.update(np.full(GEOM.n_rays, np.nan), 0.1)
     assert pose.state == "lost" and (pose.x_m, pose.y_m, pose.yaw_rad) == (0.0, 0.0, 0.0)
-    assert matcher.update(_scan(0.0, 0.0, 0.0, ROOM, rng).ranges_m).state == "still"
+    assert matcher.update(_scan(0.0, 0.0, 0.0, ROOM, rng).ranges_m, 0.2).state == "still"
 
 
 def test_a_moving_scanner_that_loses_its_match_carries_its_motion_on():
+    """Two scans without returns while driving at 0.05 m per scan: both lost, the pose
+    carried on by the last motion, and the next real scan matched from there (the old
+    keyframe kept: an empty scan cannot be one)."""
     rng = np.random.default_rng(4)
     matcher = ScanMatcher(GEOM.theta_rad, GEOM.range_min_m, GEOM.range_max_m)
-    path = _path(12)[:10]                                # straight at 0.05 m per scan
-    for t, x, y, yaw in path:
-        pose = matcher.update(_scan(x, y, yaw, ROOM, rng, t).ranges_m)
-    lost = matcher.update(np.full(GEOM.n_rays, np.nan))
-    assert lost.state == "lost"
-    assert lost.x_m == pytest.approx(pose.x_m + 0.05, abs=0.01)
+    path = _path(30)[:15]                                # straight at 0.05 m per scan
+    for t, x, y, yaw in path[:10]:
+        pose = matcher.update(_scan(x, y, yaw, ROOM, rng, t).ranges_m, t)
+    for k in (10, 11):
+        lost = matcher.update(np.full(GEOM.n_rays, np.nan), path[k][0])
+        assert lost.state == "lost"
+        assert lost.x_m == pytest.approx(path[k][1], abs=0.01)
+    for t, x, y, yaw in path[12:]:
+        pose = matcher.update(_scan(x, y, yaw, ROOM, rng, t).ranges_m, t)
+        assert pose.state == "moving" and pose.x_m == pytest.approx(x, abs=0.02)
 
 
-@pytest.mark.parametrize("kwargs", [dict(still_m=0.05, start_m=0.03), dict(key_m=0.02),
+def test_along_a_bare_corridor_the_pose_does_not_run_away():
+    """Two long parallel walls: the shift along them is not pinned. Driving 1 m along them
+    and stopping, the match keeps that direction at its guess without carrying a velocity
+    into it: the reported position along the corridor never passes the true one, across
+    it and in heading it follows, and the stopped scanner is still again within a second."""
+    rng = np.random.default_rng(8)
+    corridor = [_wall(-30.0, -1.5, 30.0, -1.5), _wall(-30.0, 1.5, 30.0, 1.5)]
+    matcher = ScanMatcher(GEOM.theta_rad, GEOM.range_min_m, GEOM.range_max_m)
+    states = []
+    for k in range(60):                                  # 20 scans at 0.05 m, then stopped
+        x = 0.05 * min(k, 20)
+        pose = matcher.update(_scan(x, 0.0, 0.0, corridor, rng).ranges_m, 0.1 * k)
+        states.append(pose.state)
+        assert -0.05 <= pose.x_m <= x + 0.05
+        assert abs(pose.y_m) < 0.02 and abs(math.degrees(pose.yaw_rad)) < 0.3
+    assert set(states[30:]) == {"still"}
+
+
+@pytest.mark.parametrize("kwargs", [dict(still_m_s=0.0), dict(key_m=0.02),
                                     dict(gate_min_m=0.0), dict(min_pairs_share=0.0),
                                     dict(stop_scans=0), dict(max_iterations=0),
-                                    dict(min_constraint=0.0)])
+                                    dict(min_constraint=0.0), dict(near_m=-1.0)])
 def test_scan_matcher_rejects_bad_parameters(kwargs):
     with pytest.raises(InputError, match="ScanMatcher"):
         ScanMatcher(GEOM.theta_rad, GEOM.range_min_m, GEOM.range_max_m, **kwargs)
@@ -129,33 +154,53 @@ def test_a_voxel_is_static_after_static_s_of_hits_and_a_mover_never():
     for k in range(30):                                  # 2.9 s, the scanner standing still
         t = 0.1 * k
         mover = np.array([[1.0 + 0.15 * k, -2.0, 0.0]])  # 1.5 m/s
-        assert scene.static_share(mover, t, _LEVEL, origin) == 0.0
-        assert scene.static_share(still, t, _LEVEL, origin) == (1.0 if t >= 2.0 + 1e-9 else 0.0)
+        assert scene.static_share(mover, t) == 0.0
+        # static from the hit 2 s after the first on (the hits of scans 0..20 make it so)
+        assert scene.static_share(still, t) == (1.0 if k > 20 else 0.0)
         scene.add(np.vstack((still, mover)), t, _LEVEL, origin)
+
+
+def test_hits_with_a_gap_longer_than_gap_s_start_a_new_run():
+    """Two hits 2 s apart are not 2 s of something being there."""
+    scene = SceneMap(voxel_m=0.1, static_s=2.0, gap_s=0.5)
+    p, origin = np.array([[3.0, 1.0, 0.0]]), np.zeros(3)
+    for t in (0.0, 1.0, 2.0, 3.0):
+        scene.add(p, t, _LEVEL, origin)
+    assert scene.static_share(p, 3.0) == 0.0
+    for k in range(1, 21):                               # then 2 s of hits 0.1 s apart
+        scene.add(p, 3.0 + 0.1 * k, _LEVEL, origin)
+    assert scene.static_share(p, 5.0) == 1.0
 
 
 def test_a_point_that_stays_in_n_while_the_rover_drives_past_is_static_sooner():
     scene = SceneMap(voxel_m=0.1, static_s=2.0, parallax_m=0.3, parallax_s=0.25, min_hits=3)
     wall = np.array([[2.0, 3.0, 0.0]])
-    for k in range(6):                                   # 0.5 m/s along x
+    shares = []
+    for k in range(12):                                  # 0.5 m/s along x
         t, rover = 0.1 * k, np.array([0.05 * k, 0.0, 0.0])
-        share = scene.static_share(wall, t, _LEVEL, rover)
-        # static once hit 3 times over 0.25 s and seen 0.3 m from where it first lay in s
-        assert share == (1.0 if k >= 6 else 0.0)
+        shares.append(scene.static_share(wall, t))
         scene.add(wall, t, _LEVEL, rover)
-    for k in range(6, 12):
-        t, rover = 0.1 * k, np.array([0.05 * k, 0.0, 0.0])
-        assert scene.static_share(wall, t, _LEVEL, rover) == 1.0
-        scene.add(wall, t, _LEVEL, rover)
+    # static once hit 3 times over 0.25 s and 0.3 m from where it first lay in s: the hit
+    # of scan 6 (0.6 s, 0.3 m driven) makes it so
+    assert shares == [0.0] * 7 + [1.0] * 5
 
 
 def test_a_point_that_moves_with_the_rover_is_not_static_by_parallax():
-    scene = SceneMap(voxel_m=0.1, static_s=2.0, parallax_m=0.3, parallax_s=0.25)
-    for k in range(15):                                  # 1.5 s; it drives at 1 m/s
-        t, rover = 0.1 * k, np.array([0.1 * k, 0.0, 0.0])
-        follower = rover + (1.0, 0.0, 0.0)               # 1 m ahead, all the way
-        assert scene.static_share(follower[None], t, _LEVEL, rover) == 0.0
-        scene.add(follower[None], t, _LEVEL, rover)
+    """A follower 1 m ahead of a rover driving at 0.2 m/s stays in one voxel for several
+    scans at a time, and in the scanner's frame it does not move: never static. A point
+    standing still in n while the rover drives is static after 0.3 m of driving (1.5 s:
+    before static_s)."""
+    follow, stand = (SceneMap(voxel_m=0.1, static_s=2.0, parallax_m=0.3, parallax_s=0.25)
+                     for _ in range(2))
+    shares = {"follow": [], "stand": []}
+    for k in range(18):                                  # 1.7 s at 0.02 m per scan
+        t, rover = 0.1 * k, np.array([0.02 * k, 0.0, 0.0])
+        for name, scene, p in (("follow", follow, rover + (1.0, 0.0, 0.0)),
+                               ("stand", stand, np.array([1.0, 0.0, 0.0]))):
+            shares[name].append(scene.static_share(p[None], t))
+            scene.add(p[None], t, _LEVEL, rover)
+    assert shares["follow"] == [0.0] * 18
+    assert shares["stand"] == [0.0] * 16 + [1.0] * 2
 
 
 def test_a_voxel_not_hit_for_forget_s_is_forgotten():
@@ -163,15 +208,16 @@ def test_a_voxel_not_hit_for_forget_s_is_forgotten():
     p, origin = np.array([[1.0, 1.0, 0.0]]), np.zeros(3)
     for k in range(15):
         scene.add(p, 0.1 * k, _LEVEL, origin)
-    assert scene.static_share(p, 1.5, _LEVEL, origin) == 1.0
-    assert scene.static_share(p, 6.5, _LEVEL, origin) == 0.0
+    assert scene.static_share(p, 1.5) == 1.0
+    assert scene.static_share(p, 6.3) == 1.0              # the rover looked away: kept
+    assert scene.static_share(p, 6.5) == 0.0
     scene.add(np.array([[5.0, 5.0, 0.0]]), 7.0, _LEVEL, origin)      # prunes the old one
     assert len(scene) == 1
 
 
 @pytest.mark.parametrize("kwargs", [dict(voxel_m=0.0), dict(static_s=0.0),
                                     dict(parallax_m=-1.0), dict(parallax_s=-0.1),
-                                    dict(min_hits=0), dict(forget_s=0.0)])
+                                    dict(min_hits=0), dict(gap_s=0.0), dict(forget_s=0.0)])
 def test_scene_map_rejects_bad_parameters(kwargs):
     with pytest.raises(InputError, match="SceneMap"):
         SceneMap(**kwargs)
@@ -235,7 +281,8 @@ def test_a_moving_rover_fixes_a_hovering_uav_whose_state_explains_it():
 
 @pytest.mark.parametrize("field, value", [("moving_min_age_s", -1.0), ("scene_voxel_m", 0.0),
                                           ("scene_parallax_m", 0.0), ("scene_parallax_s", -1.0),
-                                          ("scene_forget_s", 0.0), ("static_min_share", 0.0),
+                                          ("scene_forget_s", 0.0), ("scene_gap_s", 0.0),
+                                          ("scene_min_hits", 0), ("static_min_share", 0.0),
                                           ("static_min_share", 1.5)])
 def test_detector_config_rejects_bad_scene_parameters(field, value):
     with pytest.raises(InputError, match=field):
@@ -250,5 +297,5 @@ def test_a_still_scanner_before_one_straight_wall_stays_still_as_a_box_appears()
     matcher = ScanMatcher(GEOM.theta_rad, GEOM.range_min_m, GEOM.range_max_m)
     for k in range(40):
         scene = wall + ([Cuboid(np.array([3.0, -1.0, 0.0]))] if k >= 20 else [])
-        pose = matcher.update(_scan(0.0, 0.0, 0.0, scene, rng, 0.1 * k).ranges_m)
+        pose = matcher.update(_scan(0.0, 0.0, 0.0, scene, rng).ranges_m, 0.1 * k)
         assert pose.state == "still" and (pose.x_m, pose.y_m, pose.yaw_rad) == (0.0, 0.0, 0.0)

@@ -232,3 +232,18 @@ def test_real_bags_without_a_uav_give_candidates_and_no_fix(tmp_path, capsys, ba
     assert _rows(tmp_path / "ground" / "fixes.csv") == []
     verdicts = [c["verdict"] for c in _rows(tmp_path / "ground" / "candidates.csv")]
     assert len(verdicts) == len(cands) and verdicts.count("height") >= 72
+
+
+def test_fix_rows_give_range_and_bearing_in_the_scan_plane_and_x_y_in_the_first_scans_frame():
+    """A scanner turned 90° left: a fix 5 m along y of the first scan's frame lies dead ahead."""
+    from types import SimpleNamespace
+
+    from agents.commands.replay import fix_rows
+    from swarm_relnav.laser.scanmatch import PlanarPose
+
+    pose = PlanarPose(1.0, 2.0, np.pi / 2, "moving", 500, 0.01)
+    fix = SimpleNamespace(t=3.0, rel_g=np.array([0.0, 5.0, 0.0]), p_n=np.array([1.0, 7.0, 0.0]),
+                          n_rays=9, n_scans=3, target="unknown", method="centroid", quality=1.0)
+    (row,) = fix_rows(4, [fix], pose)
+    assert row[:4] == (4, 3.0, 5.0, pytest.approx(0.0, abs=1e-12))
+    assert row[-2:] == (1.0, 7.0)

@@ -285,7 +285,7 @@ def run(args: argparse.Namespace) -> int:
                 elif g != det.geometry:
                     raise InputError(f"{path}: scan {i} changes the ray layout "
                                      f"({g.n_rays} rays, was {det.geometry.n_rays})")
-                pose = _HELD if matcher is None else matcher.update(scan.ranges_m)
+                pose = _HELD if matcher is None else matcher.update(scan.ranges_m, scan.t_s)
                 poses[pose.state] += 1
                 fixes = det.process(scan, _SCANNER_AT_ORIGIN if matcher is None else
                                     ObserverPose(np.array([pose.x_m, pose.y_m, 0.0]),

@@ -130,10 +130,12 @@ class DetectorConfig:
         is then reset), a confirmed track no UAV explains is ``young``, not a fix, until it
         is this old (s): every surface that comes into view is new, and the scene map below
         needs to see it for a while to call it static. 0 turns the test off.
-    scene_voxel_m, scene_parallax_m, scene_parallax_s, scene_forget_s, static_min_share :
+    scene_voxel_m, scene_parallax_m, scene_parallax_s, scene_min_hits, scene_gap_s,
+    scene_forget_s, static_min_share :
         with ``publish_unassociated``, the static scene in n (module `scenemap`, learnt from
-        every scan; a voxel is static after ``absorb_s``, or after ``scene_parallax_s`` once
-        its returns have moved ``scene_parallax_m`` in the scanner's frame); on a moving
+        every scan; a voxel is static after ``absorb_s`` of hits with no gap over
+        ``scene_gap_s``, or after ``scene_parallax_s`` and ``scene_min_hits`` hits once its
+        return has moved ``scene_parallax_m`` in the scanner's frame); on a moving
         UGV a confirmed track no UAV explains is ``static``, not a fix, when at least
         ``static_min_share`` of its returns lie in it.
     moved_m, moved_rad : drift from the background's pose that resets it.
@@ -183,6 +185,8 @@ class DetectorConfig:
     scene_voxel_m: float = 0.1
     scene_parallax_m: float = 0.3
     scene_parallax_s: float = 0.25
+    scene_min_hits: int = 3
+    scene_gap_s: float = 0.5
     scene_forget_s: float = 30.0
     static_min_share: float = 0.3
 
@@ -202,9 +206,11 @@ class DetectorConfig:
                              "chord_min_fraction, min_height_m, shape_memory_s, "
                              "moving_min_age_s and scene_parallax_s must be >= 0")
         if not (self.scene_voxel_m > 0.0 and self.scene_parallax_m > 0.0
-                and self.scene_forget_s > 0.0 and 0.0 < self.static_min_share <= 1.0):
-            raise InputError("DetectorConfig.scene_voxel_m, scene_parallax_m and "
-                             "scene_forget_s must be > 0, static_min_share in (0, 1]")
+                and self.scene_gap_s > 0.0 and self.scene_forget_s > 0.0
+                and self.scene_min_hits >= 1 and 0.0 < self.static_min_share <= 1.0):
+            raise InputError("DetectorConfig.scene_voxel_m, scene_parallax_m, scene_gap_s "
+                             "and scene_forget_s must be > 0, scene_min_hits >= 1, "
+                             "static_min_share in (0, 1]")
         if len(self.uav_size_m) != 3 or min(self.uav_size_m) <= 0.0:
             raise InputError("DetectorConfig.uav_size_m must be 3 positive lengths")
 
@@ -413,7 +419,8 @@ class LaserDetector:
                                            config.learn_scans, config.background_alpha,
                                            config.background_margin_m, config.absorb_s)
         self._scene = (SceneMap(config.scene_voxel_m, config.absorb_s, config.scene_parallax_m,
-                                config.scene_parallax_s, 3, config.scene_forget_s)
+                                config.scene_parallax_s, config.scene_min_hits,
+                                config.scene_gap_s, config.scene_forget_s)
                        if config.publish_unassociated else None)
         self._bg_pose: tuple[np.ndarray, np.ndarray] | None = None
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None
@@ -664,7 +671,7 @@ class LaserDetector:
                     continue
                 if self._scene is not None and self._moving and self._scene.static_share(
                         p_s_n + (r[rays, None] * geom.dirs_s[rays]) @ C_ns.T,
-                        float(scan.t_s), C_ns, p_s_n) >= cfg.static_min_share:
+                        float(scan.t_s)) >= cfg.static_min_share:
                     self._set_verdict(k, "static")
                     continue
             self._set_verdict(k, "fix")

@@ -10,11 +10,21 @@ planar pose ``(x, y, ψ)`` of the scan in the keyframe's frame
     Σ_i w_i (n_j · (R(ψ) p_i + t − q_j))²
 
 where ``q_j`` is the keyframe point nearest the transformed ``p_i`` and ``n_j``
-the unit normal of the keyframe's surface there (from its neighbours along the
-scan). Each iteration solves the 3×3 normal equations of the linearised residual
-(Gauss–Newton); ``w_i`` are Huber weights, and pairs farther apart than a gate
-that shrinks over the iterations are left out, so moving objects (people, a UAV)
-and newly seen surfaces do not pull the pose.
+the unit normal of the keyframe's surface there (the line fitted to its
+neighbours along the scan). Each iteration solves the 3×3 normal equations of
+the linearised residual (Gauss–Newton); ``w_i`` are Huber weights, and pairs
+farther apart than a gate that shrinks over the iterations are left out, so
+moving objects (people, a UAV) and newly seen surfaces do not pull the pose.
+Returns nearer than ``near_m`` are left out too: on a robot they are mostly its
+own body, which moves with the scanner. A direction of the pose that the scene
+does not constrain (along a straight wall or a bare corridor: an eigenvalue of
+the normal equations below ``min_constraint``, in units that make a turn
+comparable to a shift) is not updated but keeps its guess, as in the solution
+remapping of Zhang, Kaess and Singh ("On degeneracy of optimization-based state
+estimation problems", ICRA 2016), and no velocity is carried into the next guess
+after such a match, so that direction cannot run away: a still scanner in front
+of one wall stays still, and a scanner driving along a bare corridor is seen to
+move only across it (as is its background, which looks the same along it).
 
 The pose of a scan in the frame of the first one (``o``: the origin of the
 recording) is the keyframe's pose composed with the match. A new keyframe is
@@ -25,11 +35,12 @@ model (`swarm_relnav.laser.background`), which a step of a few millimetres
 resets, applies to a still scanner as if its pose were known: a still scanner
 is reported at its keyframe's pose, exactly, until a match leaves the band
 ``start_m``/``start_rad`` about it (people walking past pull a match by a few
-millimetres); a moving one stops after ``stop_scans`` steps in a row within
-``still_m``/``still_rad`` and is then held where it stopped. A match with too
+millimetres); a moving one stops after ``stop_scans`` steps in a row slower than
+``still_m_s``/``still_rad_s`` and is then held where it stopped. A match with too
 few pairs (``min_pairs_share`` of the returns), or that does not settle, is
 ``lost``: a still scanner stays where it was, a moving one carries its last
-motion on and restarts the keyframe at that scan.
+motion on and restarts the keyframe at that scan (or, if the scan has too few
+returns to be one, keeps the old keyframe).
 """
 
 from __future__ import annotations
@@ -44,6 +55,9 @@ from swarm_relnav.errors import InputError
 
 __all__ = ["PlanarPose", "ScanMatcher"]
 
+_MIN_KEY_POINTS = 10           # least returns (with a normal) of a keyframe, and pairs of a match
+_SETTLE_M, _SETTLE_RAD = 5e-4, 2e-4   # an ICP increment below both has settled
+
 
 @dataclass(frozen=True)
 class PlanarPose:
@@ -52,7 +66,8 @@ class PlanarPose:
     ``x_m``, ``y_m`` (m) and ``yaw_rad`` (rad, from x_o towards y_o); ``state`` is
     ``"still"`` (the pose held while standing still), ``"moving"``, or ``"lost"`` (no
     usable match: held if still, the last motion carried on if moving);
-    ``pairs`` the matched point pairs, ``rms_m`` their point-to-line RMS (m).
+    ``pairs`` the matched point pairs, ``rms_m`` their point-to-line RMS (m);
+    ``unpinned``: the match left a direction the scene does not fix at its guess.
     """
 
     x_m: float
@@ -61,6 +76,7 @@ class PlanarPose:
     state: str
     pairs: int
     rms_m: float
+    unpinned: bool = False
 
 
 def _compose(a: tuple[float, float, float], b: tuple[float, float, float]
@@ -79,22 +95,42 @@ def _points(ranges_m: np.ndarray, cos_sin: np.ndarray, range_min_m: float,
     return (r[ok, None] * cos_sin[ok]).reshape(-1, 2)
 
 
-def _normals(q: np.ndarray, max_gap_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Unit normals (Q, 2) of the keyframe's points from their neighbours along the scan,
-    and which points have one (both neighbours within ``max_gap_m``, so that a normal is
-    never taken across a jump between surfaces)."""
-    n = np.zeros_like(q)
-    ok = np.zeros(len(q), dtype=bool)
-    if len(q) < 3:
-        return n, ok
-    d = q[2:] - q[:-2]
-    near = (np.hypot(*(q[1:-1] - q[:-2]).T) < max_gap_m) & (np.hypot(*(q[2:] - q[1:-1]).T)
-                                                             < max_gap_m)
-    length = np.hypot(d[:, 0], d[:, 1])
-    good = near & (length > 1e-9)
-    n[1:-1][good] = np.column_stack((-d[good, 1], d[good, 0])) / length[good, None]
-    ok[1:-1] = good
-    return n, ok
+def _normals(q: np.ndarray, radius_m: float, half_window: int = 6
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals (Q, 2) of the keyframe's points, and which points have one.
+
+    Each point's normal is that of the line fitted (principal axes) to it and its
+    neighbours along the scan, up to ``half_window`` rays either side, that lie within
+    ``radius_m`` of it: two immediate neighbours alone, a centimetre apart at short range,
+    would give a normal as noisy as the range. A point has a normal when at least 4 points
+    (itself included) fit and they are line-like (the smaller spread at most a third of
+    the larger, in σ), so normals are neither taken across a jump between surfaces nor at
+    a corner.
+    """
+    n_pts = len(q)
+    normals = np.zeros_like(q)
+    if n_pts < 4:
+        return normals, np.zeros(n_pts, dtype=bool)
+    offsets = np.arange(-half_window, half_window + 1)
+    idx = np.clip(np.arange(n_pts)[:, None] + offsets, 0, n_pts - 1)        # (Q, W)
+    d = q[idx] - q[:, None, :]                                               # (Q, W, 2)
+    near = (np.einsum("ijk,ijk->ij", d, d) <= radius_m * radius_m)
+    near &= (np.arange(n_pts)[:, None] + offsets >= 0) & (
+        np.arange(n_pts)[:, None] + offsets < n_pts)
+    count = near.sum(axis=1)
+    w = near / np.maximum(count, 1)[:, None]
+    mean = np.einsum("ij,ijk->ik", w, d)
+    dc = d - mean[:, None, :]
+    cxx = np.einsum("ij,ij->i", w, dc[..., 0] ** 2)
+    cyy = np.einsum("ij,ij->i", w, dc[..., 1] ** 2)
+    cxy = np.einsum("ij,ij->i", w, dc[..., 0] * dc[..., 1])
+    half_tr, det = 0.5 * (cxx + cyy), cxx * cyy - cxy * cxy
+    disc = np.sqrt(np.maximum(half_tr * half_tr - det, 0.0))
+    small, large = half_tr - disc, half_tr + disc
+    along = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)                 # the line's direction
+    normals[:] = np.column_stack((-np.sin(along), np.cos(along)))
+    ok = (count >= 4) & (large > 0.0) & (small <= large / 9.0)
+    return normals, ok
 
 
 class ScanMatcher:
@@ -107,8 +143,10 @@ class ScanMatcher:
     key_m, key_rad : motion from the keyframe (m, rad) after which a scan becomes the new one.
     start_m, start_rad : a still scanner starts moving when a match leaves this band about
         its keyframe (m, rad); within it, it is reported at the keyframe's pose.
-    still_m, still_rad, stop_scans : a moving scanner stops after ``stop_scans`` steps in a
-        row (scan to scan) within this band; its pose is then held.
+    still_m_s, still_rad_s, stop_scans : a moving scanner stops after ``stop_scans`` steps in
+        a row (scan to scan) slower than this (m/s, rad/s); its pose is then held.
+    near_m : returns nearer than this (m) are left out of the match: the robot's own body,
+        which moves with the scanner and would pull every match towards no motion.
     gate_m : initial pair gate (m); it halves over the iterations down to ``gate_min_m``.
     huber_m : Huber threshold of the point-to-line residual (m).
     min_pairs_share : least share of a scan's returns that must pair for a usable match.
@@ -121,8 +159,8 @@ class ScanMatcher:
     def __init__(self, theta_rad: np.ndarray, range_min_m: float, range_max_m: float,
                  key_m: float = 0.25, key_rad: float = math.radians(5.0),
                  start_m: float = 0.03, start_rad: float = math.radians(1.0),
-                 still_m: float = 0.005, still_rad: float = math.radians(0.2),
-                 stop_scans: int = 5,
+                 still_m_s: float = 0.04, still_rad_s: float = math.radians(1.5),
+                 stop_scans: int = 5, near_m: float = 0.5,
                  gate_m: float = 0.5, gate_min_m: float = 0.1, huber_m: float = 0.03,
                  min_pairs_share: float = 0.3, max_iterations: int = 30,
                  min_constraint: float = 0.05) -> None:
@@ -130,12 +168,12 @@ class ScanMatcher:
         if theta.ndim != 1 or not np.all(np.isfinite(theta)):
             raise InputError(f"ScanMatcher: theta_rad must be (R,) finite angles, "
                              f"got shape {theta.shape}")
-        if not (0.0 < still_m <= start_m < key_m and 0.0 < still_rad <= start_rad < key_rad
-                and stop_scans >= 1 and 0.0 < gate_min_m
+        if not (0.0 < start_m < key_m and 0.0 < start_rad < key_rad and still_m_s > 0.0
+                and still_rad_s > 0.0 and stop_scans >= 1 and near_m >= 0.0 and 0.0 < gate_min_m
                 <= gate_m and huber_m > 0.0 and 0.0 < min_pairs_share <= 1.0
                 and max_iterations >= 1 and 0.0 < min_constraint < 1.0):
-            raise InputError("ScanMatcher: need 0 < still <= start < key (m and rad), "
-                             "stop_scans >= 1, "
+            raise InputError("ScanMatcher: need 0 < start < key (m and rad), still_m_s and "
+                             "still_rad_s > 0, stop_scans >= 1, near_m >= 0, "
                              "0 < gate_min_m <= gate_m, huber_m > 0, "
                              "0 < min_pairs_share <= 1, max_iterations >= 1, "
                              "0 < min_constraint < 1")
@@ -143,63 +181,79 @@ class ScanMatcher:
         self.range_min_m, self.range_max_m = float(range_min_m), float(range_max_m)
         self.key_m, self.key_rad = key_m, key_rad
         self.start_m, self.start_rad = start_m, start_rad
-        self.still_m, self.still_rad = still_m, still_rad
-        self.stop_scans = stop_scans
+        self.still_m_s, self.still_rad_s = still_m_s, still_rad_s
+        self.stop_scans, self.near_m = stop_scans, near_m
         self.gate_m, self.gate_min_m, self.huber_m = gate_m, gate_min_m, huber_m
         self.min_pairs_share = min_pairs_share
         self.max_iterations = max_iterations
         self.min_constraint = min_constraint
-        self._settle_m, self._settle_rad = 5e-4, 2e-4
+        self._t_s: float | None = None             # time of the latest scan
         self._key_pose = (0.0, 0.0, 0.0)          # keyframe in o
-        self._key: tuple[np.ndarray, np.ndarray, cKDTree] | None = None
+        self._key: tuple[np.ndarray, np.ndarray, cKDTree] | None = None   # points, normals
         self._rel = (0.0, 0.0, 0.0)                # latest scan in the keyframe
         self._step = (0.0, 0.0, 0.0)               # latest motion, scan to scan
         self._moving = False
         self._steps_still = 0                      # steps within the still band in a row
 
-    def update(self, ranges_m: np.ndarray) -> PlanarPose:
-        """The pose in o of the scan ``ranges_m`` (R,), NaN = no return."""
-        p = _points(ranges_m, self.cos_sin, self.range_min_m, self.range_max_m)
-        if self._key is None:
+    def update(self, ranges_m: np.ndarray, t_s: float) -> PlanarPose:
+        """The pose in o of the scan ``ranges_m`` (R,), NaN = no return, taken at ``t_s`` (s)."""
+        p = _points(ranges_m, self.cos_sin, max(self.range_min_m, self.near_m),
+                    self.range_max_m)
+        dt_s = max(t_s - self._t_s, 1e-3) if self._t_s is not None else math.inf
+        self._t_s = t_s
+        if dt_s == math.inf:                              # the first scan: the origin of o
             self._set_key(p, self._key_pose)
             return PlanarPose(*self._key_pose, "still", len(p), 0.0)
         guess = _compose(self._rel, self._step) if self._moving else self._rel
-        rel, pairs, rms = self._match(p, guess)
+        rel, pairs, rms, unpinned = (self._match(p, guess) if self._key is not None
+                                     else (None, 0, math.nan, False))
         if rel is None:
-            if not self._moving:                      # a still scanner stays where it was
+            if not self._moving:                          # a still scanner stays where it was
+                if self._key is None:
+                    self._set_key(p, self._key_pose)
                 return PlanarPose(*self._key_pose, "lost", pairs, rms)
-            pose = _compose(self._key_pose, guess)    # a moving one carries its motion on
-            self._set_key(p, pose)
+            pose = _compose(self._key_pose, guess)        # a moving one carries its motion on
+            if not self._set_key(p, pose):                # from this scan, if it can hold one
+                self._rel = guess                         # else from the old keyframe
             return PlanarPose(*pose, "lost", pairs, rms)
-        self._step = _compose(_inverse(self._rel), rel)
+        step = _compose(_inverse(self._rel), rel)
         self._rel = rel
+        # Along a direction the scene does not pin the match keeps its guess: no velocity is
+        # carried into the next guess then, so such a direction cannot run away.
+        self._step = (0.0, 0.0, 0.0) if unpinned else step
         if not self._moving:
             if _within(rel, self.start_m, self.start_rad):
-                return PlanarPose(*self._key_pose, "still", pairs, rms)
+                return PlanarPose(*self._key_pose, "still", pairs, rms, unpinned)
             self._moving, self._steps_still = True, 0
         pose = _compose(self._key_pose, rel)
-        self._steps_still = (self._steps_still + 1
-                             if _within(self._step, self.still_m, self.still_rad) else 0)
-        if self._steps_still >= self.stop_scans:      # stopped: hold this pose from now on
+        slow = _within(step, self.still_m_s * dt_s, self.still_rad_s * dt_s)
+        self._steps_still = self._steps_still + 1 if slow else 0
+        if self._steps_still >= self.stop_scans:          # stopped: hold this pose from now on
             self._set_key(p, pose)
             self._moving, self._step = False, (0.0, 0.0, 0.0)
-            return PlanarPose(*pose, "still", pairs, rms)
+            return PlanarPose(*pose, "still", pairs, rms, unpinned)
         if not _within(rel, self.key_m, self.key_rad):
             self._set_key(p, pose)
-        return PlanarPose(*pose, "moving", pairs, rms)
+        return PlanarPose(*pose, "moving", pairs, rms, unpinned)
 
-    def _set_key(self, p: np.ndarray, pose: tuple[float, float, float]) -> None:
-        normals, ok = _normals(p, 4.0 * self.gate_min_m)
+    def _set_key(self, p: np.ndarray, pose: tuple[float, float, float]) -> bool:
+        """Make the scan ``p`` the keyframe at ``pose``, if it has the points to be one."""
+        normals, ok = _normals(p, 2.5 * self.gate_min_m)
+        if ok.sum() < _MIN_KEY_POINTS:
+            return False
         q = p[ok]
-        self._key = (q, normals[ok], cKDTree(q)) if len(q) else None
+        self._key = (q, normals[ok], cKDTree(q))
         self._key_pose = pose
         self._rel = (0.0, 0.0, 0.0)
+        return True
 
     def _match(self, p: np.ndarray, guess: tuple[float, float, float]
-               ) -> tuple[tuple[float, float, float] | None, int, float]:
-        """Point-to-line ICP of ``p`` to the keyframe from ``guess`` (module docstring)."""
+               ) -> tuple[tuple[float, float, float] | None, int, float, bool]:
+        """Point-to-line ICP of ``p`` to the keyframe from ``guess`` (module docstring): the
+        pose in the keyframe (None if there is no usable match), the pairs, their RMS (m),
+        and whether a direction was left at its guess."""
         q, nq, tree = self._key
-        need = max(10, int(self.min_pairs_share * len(p)))
+        need = max(_MIN_KEY_POINTS, int(self.min_pairs_share * len(p)))
         x, y, yaw = guess
         gate = self.gate_m
         pairs, rms = 0, math.nan
@@ -210,7 +264,7 @@ class ScanMatcher:
             use = np.isfinite(dist)
             pairs = int(use.sum())
             if pairs < need:
-                return None, pairs, rms
+                return None, pairs, rms, False
             pt, n = pt[use], nq[j[use]]
             e = np.einsum("ij,ij->i", n, pt - q[j[use]])
             w = np.minimum(1.0, self.huber_m / np.maximum(np.abs(e), 1e-12))
@@ -227,7 +281,7 @@ class ScanMatcher:
             lam, vec = np.linalg.eigh(h)
             keep = lam >= self.min_constraint
             if not keep.any():
-                return None, pairs, rms
+                return None, pairs, rms, False
             dx, dy, dpsi = vec[:, keep] @ (-(vec[:, keep].T @ g) / lam[keep])
             dpsi /= arm_m
             # apply the increment on the left: points move by (dx, dy) and turn by dψ
@@ -235,12 +289,11 @@ class ScanMatcher:
             x, y = cd * x - sd * y + dx, sd * x + cd * y + dy
             yaw = math.remainder(yaw + dpsi, math.tau)
             rms = float(np.sqrt(np.mean(e * e)))
-            if math.hypot(dx, dy) < self._settle_m and abs(dpsi) < self._settle_rad:
+            if math.hypot(dx, dy) < _SETTLE_M and abs(dpsi) < _SETTLE_RAD:
                 if gate <= self.gate_min_m:
-                    return (x, y, yaw), pairs, rms
+                    return (x, y, yaw), pairs, rms, not keep.all()
                 gate = max(self.gate_min_m, 0.5 * gate)
-        self.last_unsettled = (math.hypot(dx, dy), abs(dpsi), gate)
-        return None, pairs, rms
+        return None, pairs, rms, False
 
 
 def _within(a: tuple[float, float, float], m: float, rad: float) -> bool:
