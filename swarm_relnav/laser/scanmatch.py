@@ -56,7 +56,7 @@ from swarm_relnav.errors import InputError
 __all__ = ["PlanarPose", "ScanMatcher"]
 
 _MIN_KEY_POINTS = 10           # least returns (with a normal) of a keyframe, and pairs of a match
-_SETTLE_M, _SETTLE_RAD = 5e-4, 2e-4   # an ICP increment below both has settled
+_SETTLE_M, _SETTLE_RAD = 1e-3, 5e-4   # an ICP increment below both has settled (1 mm, 0.03°)
 
 
 @dataclass(frozen=True)
@@ -257,6 +257,7 @@ class ScanMatcher:
         x, y, yaw = guess
         gate = self.gate_m
         pairs, rms = 0, math.nan
+        keep: np.ndarray | None = None
         for _ in range(self.max_iterations):
             c, s = math.cos(yaw), math.sin(yaw)
             pt = p @ np.array([[c, s], [-s, c]]) + (x, y)
@@ -279,9 +280,10 @@ class ScanMatcher:
             h = jac.T @ (w[:, None] * jac) / w.sum()
             g = jac.T @ (w * e) / w.sum()
             lam, vec = np.linalg.eigh(h)
-            keep = lam >= self.min_constraint
-            if not keep.any():
-                return None, pairs, rms, False
+            if keep is None:           # which directions the scene pins: decided once per
+                keep = lam >= self.min_constraint     # match, so that it cannot flip-flop
+                if not keep.any():
+                    return None, pairs, rms, False
             dx, dy, dpsi = vec[:, keep] @ (-(vec[:, keep].T @ g) / lam[keep])
             dpsi /= arm_m
             # apply the increment on the left: points move by (dx, dy) and turn by dψ
