@@ -437,7 +437,6 @@ class LaserDetector:
         self._verdicts: list[str] = []
         self._scan_no = 0
         self._moving = False
-        self._scan_frame: tuple[np.ndarray, np.ndarray] = (np.eye(3), np.zeros(3))
         self._sigma_theta = geometry.dtheta_rad / math.sqrt(12.0)
 
     # -- helpers -------------------------------------------------------------------
@@ -518,17 +517,19 @@ class LaserDetector:
         members : sequence of Cuboid
             Other swarm members that are not targets (rovers), to reject.
         """
-        fixes = self._process(scan, pose, uav_states, members)
+        C_ns, p_s_n = pose.scanner_pose(self.mount)
+        fixes = self._process(scan, pose, C_ns, p_s_n, uav_states, members)
         if self._scene is not None:                  # every return, after this scan's tests
             r = scan.ranges_m
             ok = np.flatnonzero(r < self.geometry.range_max_m - self.config.max_range_tol_m)
-            C_ns, p_s_n = self._scan_frame
             self._scene.add(p_s_n + (r[ok, None] * self.geometry.dirs_s[ok]) @ C_ns.T,
                             float(scan.t_s), C_ns, p_s_n)
         return fixes
 
-    def _process(self, scan: LaserScan, pose: ObserverPose, uav_states: Sequence[NavState],
+    def _process(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray,
+                 p_s_n: np.ndarray, uav_states: Sequence[NavState],
                  members: Sequence[Cuboid]) -> list[RelativeFix]:
+        """`process` for the scanner at ``p_s_n`` with attitude ``C_ns`` (its pose in n)."""
         cfg = self.config
         geom = self.geometry
         self.stats.scans += 1
@@ -543,7 +544,6 @@ class LaserDetector:
         r = scan.ranges_m
         sigma_r = _range_sigma(r, cfg.sigma_switch_m, cfg.sigma_near_m, cfg.sigma_far_m)
         fg = self._all_rays
-        C_ns, p_s_n = self._scan_frame = pose.scanner_pose(self.mount)
         self._moving = not self._stationary(pose)
         still = cfg.background and not self._moving
         gates, protect = None, None
