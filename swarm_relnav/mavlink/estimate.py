@@ -15,7 +15,7 @@ import numpy as np
 
 from ..ekf import BG_ID, N_STATES, P_ID, PHI_ID, V_ID
 from ..errors import InputError
-from ..rotation import quat_normalize, quat_to_dcm, skew
+from ..rotation import quat_to_dcm_tuple
 
 __all__ = [
     "NavEstimate",
@@ -28,15 +28,20 @@ __all__ = [
 _NO_FIX = "none"
 
 
-def _vec(x, name: str, n: int = 3) -> np.ndarray:
+def _vec(x, name: str, n: int = 3) -> list[float]:
+    """The ``n`` finite floats of a vector (array-like), or `InputError` naming ``name``."""
     a = np.asarray(x, dtype=float)
-    if a.shape != (n,) or not math.isfinite(sum(a.tolist())):  # a NaN or inf makes the sum one
+    if a.shape != (n,):
         raise InputError(f"{name} must be a finite ({n},) array, got {x!r}")
-    return a
+    v = a.tolist()
+    if not math.isfinite(sum(v)):  # a NaN or inf makes the sum non-finite
+        raise InputError(f"{name} must be a finite ({n},) array, got {x!r}")
+    return v
 
 
-def _cov(x, name: str) -> np.ndarray:
-    """Validated symmetric PSD 3x3 covariance, returned as its symmetric part ``(A + A^T) / 2``.
+def _cov(x, name: str) -> tuple[float, ...]:
+    """Validated symmetric PSD 3x3 covariance: its symmetric part ``(A + A^T) / 2``, 9 floats
+    row-major.
 
     Checked on plain floats (this runs four times per estimate): positive
     semi-definite iff every principal minor is >= 0 (here within a relative
@@ -45,11 +50,11 @@ def _cov(x, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != (3, 3):
         raise InputError(f"{name} must be a (3, 3) array, got shape {a.shape}")
-    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = a.tolist()
-    if not math.isfinite(c00 + c01 + c02 + c10 + c11 + c12 + c20 + c21 + c22):
+    c = a.ravel().tolist()
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = c
+    if not math.isfinite(sum(c)):
         raise InputError(f"{name} must be finite")  # a NaN or inf makes the sum non-finite
-    scale = max(1e-300, abs(c00), abs(c01), abs(c02), abs(c10), abs(c11), abs(c12), abs(c20),
-                abs(c21), abs(c22))
+    scale = max(1e-300, max(c), -min(c))      # the largest magnitude
     tol = 1e-9 * scale
     if max(abs(c01 - c10), abs(c02 - c20), abs(c12 - c21)) > tol:
         raise InputError(f"{name} must be symmetric")
@@ -59,7 +64,34 @@ def _cov(x, name: str) -> np.ndarray:
             or det < -tol * scale * scale:
         raise InputError(f"{name} must be positive semi-definite")
     s01, s02, s12 = 0.5 * (c01 + c10), 0.5 * (c02 + c20), 0.5 * (c12 + c21)
-    return np.array([[c00, s01, s02], [s01, c11, s12], [s02, s12, c22]])
+    return (c00, s01, s02, s01, c11, s12, s02, s12, c22)
+
+
+def _matmul(a: tuple, b: tuple) -> tuple[float, ...]:
+    """``A B`` of two 3x3 matrices given as 9 floats row-major (plain floats: these run on
+    every estimate sent, where numpy's per-call overhead is most of the cost)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
+    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
+            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
+            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
+
+
+def _congruence(a: tuple, p: tuple) -> tuple[float, ...]:
+    """``A P A^T`` (9 floats row-major), evaluated as ``(A P) A^T``."""
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = _matmul(a, p)
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    return (b0 * a0 + b1 * a1 + b2 * a2, b0 * a3 + b1 * a4 + b2 * a5, b0 * a6 + b1 * a7 + b2 * a8,
+            b3 * a0 + b4 * a1 + b5 * a2, b3 * a3 + b4 * a4 + b5 * a5, b3 * a6 + b4 * a7 + b5 * a8,
+            b6 * a0 + b7 * a1 + b8 * a2, b6 * a3 + b7 * a4 + b8 * a5, b6 * a6 + b7 * a7 + b8 * a8)
+
+
+def _transpose(a: tuple) -> tuple[float, ...]:
+    return (a[0], a[3], a[6], a[1], a[4], a[7], a[2], a[5], a[8])
+
+
+def _mat(flat: tuple) -> np.ndarray:
+    return np.array(flat).reshape(3, 3)
 
 
 @dataclass(frozen=True)
@@ -99,33 +131,38 @@ class NavEstimate:
     aiding: str
     since_fix_s: float
     C_nb: np.ndarray = field(init=False, repr=False, compare=False)
+    # Row-major floats of C_nb and of the four covariances, for the message encoders.
+    _C: tuple = field(init=False, repr=False, compare=False)
+    _P: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         t = float(self.t_s)
         if not math.isfinite(t) or t < 0.0:
             raise InputError(f"t_s must be finite and >= 0, got {self.t_s!r}")
-        object.__setattr__(self, "t_s", t)
-        for name in ("p_n", "v_n", "w_ib_b"):
-            object.__setattr__(self, name, _vec(getattr(self, name), name))
-        q = _vec(self.q_nb, "q_nb", 4)
-        w, x, y, z = q.tolist()
-        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        p, v, w_b = _vec(self.p_n, "p_n"), _vec(self.v_n, "v_n"), _vec(self.w_ib_b, "w_ib_b")
+        qw, qx, qy, qz = _vec(self.q_nb, "q_nb", 4)
+        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         if abs(norm - 1.0) > 1e-6:
             raise InputError(f"q_nb must be a unit quaternion, got norm {norm}")
-        object.__setattr__(self, "q_nb", quat_normalize(q))
-        object.__setattr__(self, "C_nb", quat_to_dcm(self.q_nb))
-        for name in ("P_pos_n", "P_vel_n", "P_att_n", "P_w_b"):
-            object.__setattr__(self, name, _cov(getattr(self, name), name))
+        if qw < 0.0:       # one canonical sign: non-negative scalar part
+            norm = -norm
+        q = (qw / norm, qx / norm, qy / norm, qz / norm)
+        P = (_cov(self.P_pos_n, "P_pos_n"), _cov(self.P_vel_n, "P_vel_n"),
+             _cov(self.P_att_n, "P_att_n"), _cov(self.P_w_b, "P_w_b"))
         if isinstance(self.reset_counter, bool) or int(self.reset_counter) != self.reset_counter \
                 or self.reset_counter < 0:
             raise InputError(f"reset_counter must be an int >= 0, got {self.reset_counter!r}")
-        object.__setattr__(self, "reset_counter", int(self.reset_counter))
         if not isinstance(self.aiding, str) or not self.aiding:
             raise InputError(f"aiding must be a non-empty str, got {self.aiding!r}")
         s = float(self.since_fix_s)
         if math.isnan(s) or s < 0.0:
             raise InputError(f"since_fix_s must be >= 0 (inf if never), got {self.since_fix_s!r}")
-        object.__setattr__(self, "since_fix_s", s)
+        C = quat_to_dcm_tuple(q)
+        # Frozen: the fields are written once, here, straight into the instance dict.
+        self.__dict__.update(
+            t_s=t, p_n=np.array(p), v_n=np.array(v), q_nb=np.array(q), w_ib_b=np.array(w_b),
+            P_pos_n=_mat(P[0]), P_vel_n=_mat(P[1]), P_att_n=_mat(P[2]), P_w_b=_mat(P[3]),
+            reset_counter=int(self.reset_counter), since_fix_s=s, C_nb=_mat(C), _C=C, _P=P)
 
     @property
     def aided(self) -> bool:
@@ -151,7 +188,8 @@ class NavEstimate:
         if w_ib_b is None:
             if ekf.last_imu is None:
                 raise InputError("w_ib_b not given and the EKF has no IMU sample yet")
-            w_ib_b = np.asarray(ekf.last_imu[0], dtype=float) - ekf.gyro_bias_rad_s
+            (wx, wy, wz), (bx, by, bz) = ekf.last_imu[0], ekf.gyro_bias_rad_s.tolist()
+            w_ib_b = [wx - bx, wy - by, wz - bz]
         return cls(
             t_s=ekf.t if t_s is None else t_s, p_n=ekf.p_n, v_n=ekf.v_n, q_nb=ekf.q_nb,
             w_ib_b=w_ib_b, P_pos_n=P[P_ID, P_ID], P_vel_n=P[V_ID, V_ID],
@@ -177,18 +215,24 @@ def euler_jacobian_n(C_nb: np.ndarray) -> np.ndarray:
     The sign convention of dtheta does not matter for a covariance
     ``J P J^T``. Singular at pitch = +-90 deg (the Euler angles are).
     """
-    c = C_nb.tolist()  # plain floats: this runs on every ODOMETRY tick
-    r = math.atan2(c[2][1], c[2][2])
-    p = -math.asin(min(1.0, max(-1.0, c[2][0])))
+    return _mat(_euler_jacobian(tuple(np.asarray(C_nb, dtype=float).ravel().tolist())))
+
+
+def _euler_jacobian(C: tuple) -> tuple[float, ...]:
+    """`euler_jacobian_n` of ``C_nb`` given as 9 floats row-major; 9 floats row-major."""
+    r = math.atan2(C[7], C[8])
+    p = -math.asin(min(1.0, max(-1.0, C[6])))
     sr, cr, tp, cp = math.sin(r), math.cos(r), math.tan(p), math.cos(p)
-    E_inv = np.array([[1.0, sr * tp, cr * tp], [0.0, cr, -sr], [0.0, sr / cp, cr / cp]])
-    return E_inv @ C_nb.T
+    return _matmul((1.0, sr * tp, cr * tp, 0.0, cr, -sr, 0.0, sr / cp, cr / cp), _transpose(C))
 
 
 def euler_covariance(C_nb: np.ndarray, P_att_n: np.ndarray) -> np.ndarray:
     """Covariance (3, 3) of [roll, pitch, yaw], rad^2, from that of dtheta_n: ``J P J^T``."""
-    J = euler_jacobian_n(C_nb)
-    return J @ P_att_n @ J.T
+    return _mat(_euler_covariance(_flat9(C_nb), _flat9(P_att_n)))
+
+
+def _euler_covariance(C: tuple, P_att: tuple) -> tuple[float, ...]:
+    return _congruence(_euler_jacobian(C), P_att)
 
 
 def body_velocity_covariance(C_nb: np.ndarray, v_n: np.ndarray, P_vel_n: np.ndarray,
@@ -199,8 +243,19 @@ def body_velocity_covariance(C_nb: np.ndarray, v_n: np.ndarray, P_vel_n: np.ndar
     attitude errors are taken as uncorrelated (the estimate carries no cross
     block), so ``P_vb = C_bn (P_vn + [v_n x] P_att [v_n x]^T) C_nb``.
     """
-    S = skew(v_n)
-    return C_nb.T @ (P_vel_n + S @ P_att_n @ S.T) @ C_nb
+    return _mat(_body_velocity_covariance(_flat9(C_nb), np.asarray(v_n, dtype=float).tolist(),
+                                          _flat9(P_vel_n), _flat9(P_att_n)))
+
+
+def _body_velocity_covariance(C: tuple, v_n, P_vel: tuple, P_att: tuple) -> tuple[float, ...]:
+    x, y, z = v_n
+    S = (0.0, -z, y, z, 0.0, -x, -y, x, 0.0)     # [v_n x]
+    inner = tuple(map(float.__add__, P_vel, _congruence(S, P_att)))
+    return _congruence(_transpose(C), inner)
+
+
+def _flat9(A) -> tuple[float, ...]:
+    return tuple(np.asarray(A, dtype=float).ravel().tolist())
 
 
 _TRIU_6 = np.triu_indices(6)

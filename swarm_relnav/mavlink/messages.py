@@ -18,7 +18,12 @@ import numpy as np
 from ..earth import Origin
 from ..errors import InputError
 from ..rotation import dcm_to_euler
-from .estimate import NavEstimate, body_velocity_covariance, euler_covariance
+from .estimate import (
+    NavEstimate,
+    _body_velocity_covariance,
+    _euler_covariance,
+    euler_covariance,
+)
 
 __all__ = [
     "MAV_TYPE_ONBOARD_CONTROLLER",
@@ -99,17 +104,18 @@ def pose_covariance_6(est: NavEstimate) -> np.ndarray:
     return P6
 
 
-def _block_triangle_21(A: np.ndarray, B: np.ndarray) -> list[float]:
-    """`upper_triangle_21` of the block-diagonal 6x6 matrix ``diag(A, B)`` (A, B: 3x3)."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A.tolist()
-    (b00, b01, b02), (_, b11, b12), (_, _, b22) = B.tolist()
+def _block_triangle_21(A: tuple, B: tuple) -> list[float]:
+    """`upper_triangle_21` of the block-diagonal 6x6 matrix ``diag(A, B)`` (A, B: 3x3 as 9
+    floats row-major)."""
+    a00, a01, a02, _, a11, a12, _, _, a22 = A
+    b00, b01, b02, _, b11, b12, _, _, b22 = B
     return [a00, a01, a02, 0.0, 0.0, 0.0, a11, a12, 0.0, 0.0, 0.0, a22, 0.0, 0.0, 0.0,
             b00, b01, b02, b11, b12, b22]
 
 
 def _pose_triangle_21(est: NavEstimate) -> list[float]:
     """`upper_triangle_21` of `pose_covariance_6`, without building the 6x6 matrix."""
-    return _block_triangle_21(est.P_pos_n, euler_covariance(est.C_nb, est.P_att_n))
+    return _block_triangle_21(est._P[0], _euler_covariance(est._C, est._P[2]))
 
 
 def heartbeat_fields(active: bool) -> dict:
@@ -140,20 +146,25 @@ def odometry_fields(est: NavEstimate, frame_id: int = MAV_FRAME_LOCAL_NED,
     if frame_id not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD):
         raise InputError(f"odometry frame_id must be LOCAL_NED (1) or LOCAL_FRD (20), "
                          f"got {frame_id}")
-    vx, vy, vz = (est.C_nb.T @ est.v_n).tolist()
+    C, (_, P_vel, P_att, P_w) = est._C, est._P
+    v = est.v_n.tolist()
     x, y, z = est.p_n.tolist()
     rollspeed, pitchspeed, yawspeed = est.w_ib_b.tolist()
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
     return {
         "time_usec": time_usec(est.t_s),
         "frame_id": frame_id,
         "child_frame_id": MAV_FRAME_BODY_FRD,
         "x": x, "y": y, "z": z,
         "q": est.q_nb.tolist(),
-        "vx": vx, "vy": vy, "vz": vz,
+        # v_b = C_bn v_n
+        "vx": c0 * v[0] + c3 * v[1] + c6 * v[2],
+        "vy": c1 * v[0] + c4 * v[1] + c7 * v[2],
+        "vz": c2 * v[0] + c5 * v[1] + c8 * v[2],
         "rollspeed": rollspeed, "pitchspeed": pitchspeed, "yawspeed": yawspeed,
         "pose_covariance": _pose_triangle_21(est),
         "velocity_covariance": _block_triangle_21(
-            body_velocity_covariance(est.C_nb, est.v_n, est.P_vel_n, est.P_att_n), est.P_w_b),
+            _body_velocity_covariance(C, v, P_vel, P_att), P_w),
         "reset_counter": est.reset_counter % 256,
         "estimator_type": estimator_type,
         "quality": quality_percent(est, coast_limit_s),
