@@ -22,7 +22,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from scipy.spatial.transform import Rotation
 
 from swarm_relnav.earth import C_ne_at, Origin
-from swarm_relnav.mavlink import BridgeConfig, MavlinkBridge, NavEstimate
+from swarm_relnav.mavlink import BridgeConfig, MavlinkBridge, MavlinkLink, NavEstimate
+from swarm_relnav.mavlink import messages as mm
 from swarm_relnav.mavlink.signing import apply_signing
 from swarm_relnav.nav import ImuSpec, InsEkf
 from swarm_relnav.rotation import euler_to_quat, quat_to_euler
@@ -488,3 +489,55 @@ def test_random_bytes_never_stop_the_bridge():
     assert 4242 in [m.ts1 for m in got]
     assert hb, "heartbeats stopped"
     assert stats["rx_bad_data"] > 100 and stats["rx_unknown"] >= 1
+
+
+def _odometry_cases():
+    rng = np.random.default_rng(11)
+    for k in range(300):
+        e = rng.uniform([-3.1, -1.5, -3.1], [3.1, 1.5, 3.1])
+        a = rng.normal(size=(3, 3))
+        P = a @ a.T + 0.1 * np.eye(3)
+        est = NavEstimate(float(rng.uniform(0.0, 1e5)), rng.normal(size=3) * 100.0,
+                          rng.normal(size=3) * 10.0, euler_to_quat(*e), rng.normal(size=3),
+                          10.0 ** rng.uniform(-4, 2) * P, 10.0 ** rng.uniform(-4, 0) * P,
+                          1e-5 * P, 1e-8 * P, int(rng.integers(0, 1000)),
+                          "laser" if k % 5 else "none", float(rng.uniform(0.0, 8.0)))
+        yield mm.odometry_fields(est, frame_id=(1, 20)[k % 2], estimator_type=k % 3,
+                                 coast_limit_s=5.0)
+    # Payloads ending in zero bytes (quality, estimator, reset, frames 0 ... all 0), which
+    # MAVLink 2 cuts; all-zero keeps one byte.
+    f = mm.odometry_fields(est_at(1.0), estimator_type=0)
+    yield {**f, "quality": 0}
+    yield {**f, "quality": 0, "reset_counter": 0, "velocity_covariance": [0.0] * 21}
+    yield {k: ([0.0] * len(v) if isinstance(v, list) else 0) for k, v in f.items()}
+
+
+def test_send_odometry_writes_the_bytes_pymavlink_packs():
+    """`MavlinkLink.send_odometry` = ``send(tx.odometry_encode(**f))``, byte for byte."""
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    sink.settimeout(2.0)
+    with MavlinkLink(f"udpout:127.0.0.1:{sink.getsockname()[1]}", 42, 197) as link:
+        for i, f in enumerate(_odometry_cases()):
+            link.tx.seq = seq = (i * 37) % 256
+            link.send_odometry(f)
+            ours = sink.recv(65535)
+            assert link.tx.seq == (seq + 1) % 256
+            link.tx.seq = seq
+            link.send(link.tx.odometry_encode(**f))
+            assert ours == sink.recv(65535), f"case {i}"
+        assert link.tx.total_packets_sent == 2 * (i + 1)
+    sink.close()
+
+
+def test_send_odometry_on_a_signed_link_is_signed():
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    sink.settimeout(2.0)
+    rx = mavlink2.MAVLink(None)
+    apply_signing(rx, KEY, sign_outgoing=False, require_signed=True)
+    with MavlinkLink(f"udpout:127.0.0.1:{sink.getsockname()[1]}", 1, 197, key=KEY) as link:
+        link.send_odometry(mm.odometry_fields(est_at(1.0)))
+        msgs = rx.parse_buffer(sink.recv(65535))
+    sink.close()
+    assert [m.get_type() for m in msgs] == ["ODOMETRY"] and msgs[0]._signed

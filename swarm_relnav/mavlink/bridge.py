@@ -206,15 +206,15 @@ class MavlinkBridge:
             return
         c, tx = self.config, self.link.tx
         if c.message == "odometry":
-            msg = tx.odometry_encode(**mm.odometry_fields(
+            self.link.send_odometry(mm.odometry_fields(
                 est, ODOMETRY_FRAMES[c.odometry_frame], c.estimator_type, c.coast_limit_s))
         elif c.message == "vision_position_estimate":
-            msg = tx.vision_position_estimate_encode(**mm.vision_position_estimate_fields(est))
+            self.link.send(tx.vision_position_estimate_encode(
+                **mm.vision_position_estimate_fields(est)))
         else:
-            msg = tx.gps_input_encode(**mm.gps_input_fields(
+            self.link.send(tx.gps_input_encode(**mm.gps_input_fields(
                 est, self.origin, c.epoch_unix_s + est.t_s, c.geoid_undulation_m,
-                c.coast_limit_s, c.satellites_visible))
-        self.link.send(msg)
+                c.coast_limit_s, c.satellites_visible)))
         self._last_sent = est
         self._last_sent_mono = time.monotonic()
         self.counters[f"tx_{c.message}"] += 1

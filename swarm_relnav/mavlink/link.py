@@ -13,6 +13,7 @@ bad CRCs, bad signatures and unknown message ids come back as counted
 from __future__ import annotations
 
 import select
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -27,6 +28,9 @@ __all__ = ["LinkError", "LinkCounters", "MavlinkLink", "check_url"]
 
 _NET_PREFIXES = ("udpout:", "udpin:", "tcp:", "tcpin:")
 _READ_BYTES = 65535
+_ODOMETRY = mavlink2.MAVLink_odometry_message
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC_EXTRA_ODOMETRY = bytes([_ODOMETRY.crc_extra])
 
 
 class LinkError(ConfigError):
@@ -105,6 +109,37 @@ class MavlinkLink:
         """Pack (sign, if keyed) and write one message; safe from several threads."""
         with self._tx_lock:
             self.tx.send(msg)
+
+    def send_odometry(self, f: dict) -> None:
+        """Send ODOMETRY from its fields (`messages.odometry_fields`); safe from several threads.
+
+        The frame is the one ``send(tx.odometry_encode(**f))`` writes, byte for byte
+        (MAVLink 2: trailing zero bytes of the payload cut, CRC-16/MCRF4XX with the
+        message's CRC extra), packed here in a few struct calls: the per-message
+        objects pymavlink builds cost more than the packing itself. A signing link
+        takes pymavlink's path.
+        """
+        tx = self.tx
+        if tx.signing.sign_outgoing or tx.send_callback is not None:
+            self.send(tx.odometry_encode(**f))
+            return
+        q, pc, vc = f["q"], f["pose_covariance"], f["velocity_covariance"]
+        payload = _ODOMETRY.unpacker.pack(
+            f["time_usec"], f["x"], f["y"], f["z"], q[0], q[1], q[2], q[3], f["vx"], f["vy"],
+            f["vz"], f["rollspeed"], f["pitchspeed"], f["yawspeed"], *pc[:21], *vc[:21],
+            f["frame_id"], f["child_frame_id"], f["reset_counter"], f["estimator_type"],
+            f["quality"]).rstrip(b"\0") or b"\0"
+        with self._tx_lock:
+            frame = _HEADER_V2.pack(253, len(payload), 0, 0, tx.seq, tx.srcSystem,
+                                    tx.srcComponent, _ODOMETRY.id & 0xFFFF,
+                                    _ODOMETRY.id >> 16) + payload
+            crc = mavlink2.x25crc(frame[1:])
+            crc.accumulate(_CRC_EXTRA_ODOMETRY)
+            frame += struct.pack("<H", crc.crc)
+            tx.file.write(frame)
+            tx.seq = (tx.seq + 1) % 256
+            tx.total_packets_sent += 1
+            tx.total_bytes_sent += len(frame)
 
     def receive(self, timeout_s: float) -> list:
         """Wait up to ``timeout_s`` for input and return every message it completes.
