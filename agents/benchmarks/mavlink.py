@@ -3,9 +3,11 @@
 ``mavlink_encode``: what the bridge does for one ODOMETRY tick: a
 `NavEstimate` to ODOMETRY fields (body velocity, Euler-angle and velocity
 covariance, 21-element triangles), pymavlink encode and pack (MAVLink 2,
-unsigned), and one ``sendto`` over a ``udpout:`` loopback socket to a bound
-UDP socket that is not read (the kernel drops what overflows, which does not
-cost the sender). ``mavlink_encode_signed``: the same with MAVLink 2 signing.
+unsigned; the bridge packs ODOMETRY with `MavlinkLink.send_odometry`, the same
+bytes without pymavlink's message object), and one ``sendto`` over a ``udpout:``
+loopback socket to a bound UDP socket that is not read (the kernel drops what
+overflows, which does not cost the sender). ``mavlink_encode_signed``: the same
+with MAVLink 2 signing.
 
 The end-to-end ``fix_to_mavlink`` row (a fix published on Zenoh by another
 process, fused, ODOMETRY sent) needs the bus and the EKF and is added with them.

@@ -5,9 +5,10 @@ mavutil supplies the transport (``udpout:HOST:PORT``, ``udpin:HOST:PORT``,
 Framing is done by two ``pymavlink.dialects.v20.common.MAVLink`` objects of
 our own, one packing and one parsing, so the wire format is MAVLink 2 with the
 common dialect regardless of mavutil's process-wide dialect, and the sender
-and the receiver thread share no parser state. Parsing is robust: garbage,
-bad CRCs, bad signatures and unknown message ids come back as counted
-``BAD_DATA``/``UNKNOWN_*`` messages, never as exceptions.
+and the receiver thread share no parser state. ODOMETRY, the estimate sent after
+every fusion, has its own packer (`MavlinkLink.send_odometry`, the same bytes).
+Parsing is robust: garbage, bad CRCs, bad signatures and unknown message ids come
+back as counted ``BAD_DATA``/``UNKNOWN_*`` messages, never as exceptions.
 """
 
 from __future__ import annotations
