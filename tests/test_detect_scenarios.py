@@ -143,6 +143,28 @@ def test_crossings_within_20_m_are_detected():
 
 
 @pytest.mark.slow
+def test_without_states_a_third_of_the_crossings_are_unknown_fixes():
+    """The crossings above with no UAV state on the bus and ``publish_unassociated``: most
+    fail the chord test as they enter, and the shape memory covers the rest of their
+    crossing, so 50 of the 140 in line of sight give an ``unknown`` fix near the UAV
+    (docs/laser.md, Limits); the relapse rule, which keeps walking people out, costs none."""
+    rng = np.random.default_rng(2024)
+    scene = clutter(rng)
+    det = learned_detector(scene, rng, publish_unassociated=True, centre="centroid")
+    n_cross, fixed = 0, 0
+    for i in range(200):
+        t0 = 100.0 * i
+        uav = random_crossing(rng, t_c=t0 + 0.35)
+        if visible_scans(uav, scene, t0, 28) < 3:
+            continue
+        fixes = run_scans(det, scene, [uav], t0, 28, rng, states_of=lambda t: [])
+        n_cross += 1
+        fixed += any(np.linalg.norm(f.p_n - uav.p_n(t)) < 1.0 for t, f in fixes)
+    print(f"crossings without states: {fixed} of {n_cross} fixed")
+    assert n_cross == 140 and fixed >= 45
+
+
+@pytest.mark.slow
 def test_no_false_fixes_over_10000_scans_with_clutter_ground_and_random_readings():
     rng = np.random.default_rng(77)
     scene = clutter(rng)
@@ -387,6 +409,56 @@ def test_a_track_that_looked_unlike_a_uav_a_moment_ago_is_no_fix_unless_a_uav_ex
     t_fix, targets, verdicts = run(states=True)  # the UAV's state arrives with the box
     assert min(t_fix) < 1.45 and set(targets) == {"uav1"}
     assert verdicts.count("chord") >= 10 and "unsteady" not in verdicts
+
+
+def test_a_track_that_fails_again_after_passing_is_no_fix_for_relapse_memory_s():
+    """Level scanner, nothing else in view; from 1 s a target 3 m out moves away at 1.2 m/s,
+    by turns every 0.25 s until 2 s a UAV-sized piece (passes) and two 12 cm legs (chord
+    fails), then the piece alone. Its chord failures after a pass are relapses: unexplained,
+    it stays `unsteady` (relapse_memory_s = 10 s); without the relapse rule it is fixed from
+    1 s after its last failure, like a target that failed only before it first passed (legs
+    until 1.5 s, then the piece), which the rule leaves alone."""
+    from swarm_relnav.laser.mount import TurretMount
+
+    geom = ScanGeometry.utm30lx()
+    mount = TurretMount(C_ts=np.eye(3))
+    pose = ObserverPose(np.zeros(3), np.eye(3))
+
+    def run(apart, **cfg):
+        def targets(t):
+            if t < 1.0:
+                return []
+            x = 3.0 + 1.2 * (t - 1.0)
+            if apart(t):
+                return [Cuboid([x, y, 0.0], size_m=[0.12, 0.12, 0.8]) for y in (-0.2, 0.2)]
+            return [Cuboid([x, 0.0, 0.0], size_m=[0.25, 0.6, 0.8])]
+
+        rng = np.random.default_rng(5)
+        det = LaserDetector(geom, DetectorConfig(centre="centroid", publish_unassociated=True,
+                                                 **cfg), mount)
+        fixes, verdicts = [], []
+        for k in range(int(4.5 / geom.scan_period_s)):
+            t = k * geom.scan_period_s
+            scan = simulate_scan(geom, np.eye(3), np.zeros(3), targets(t), beam=BEAM, rng=rng,
+                                 t_s=t)
+            fixes += det.process(scan, pose, [])
+            verdicts += [c.verdict for c in det.last_candidates]
+        return [f.t for f in fixes], verdicts
+
+    def by_turns(t):
+        return 1.0 <= t < 2.0 and int((t - 1.0) / 0.25) % 2 == 1
+
+    def first_apart(t):
+        return 1.0 <= t < 1.5
+
+    t_fix, verdicts = run(by_turns)
+    assert max(t_fix) < 1.25 and verdicts.count("chord") >= 30       # fixed until it relapses
+    assert verdicts.count("unsteady") >= 80
+    t_fix, _ = run(by_turns, relapse_memory_s=0.0)
+    assert len([t for t in t_fix if t >= 2.0 - 0.05 + 1.0]) >= 10
+    assert not [t for t in t_fix if 1.3 < t < 2.0 - 0.05 + 1.0]
+    t_fix, _ = run(first_apart)
+    assert min(t_fix) >= 1.5 - 0.05 + 1.0 and len(t_fix) >= 10
 
 
 def test_a_uav_standing_on_the_ground_is_fixed_only_through_its_own_state():

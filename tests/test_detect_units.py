@@ -64,7 +64,8 @@ def test_a_group_unlike_a_uav_stamps_its_track_without_counting_as_seen():
     (track, _), = c.update(1, p)
     assert track.unlike_t_s == -np.inf
     assert c.update(2, np.empty((0, 3)), p + 0.2, t_s=0.05) == []   # a chord failure nearby
-    assert track.unlike_t_s == 0.05 and track.seen == [1] and track.p_n[0] == 5.0  # not moved
+    assert track.unlike_t_s == 0.05 and track.seen == [1]
+    assert track.p_n[0] == 5.2                   # carried along by the failure
     (same, ok), = c.update(3, p + 0.3, t_s=0.075)
     assert same is track and ok                  # still confirmed by scans 1 and 3
     c.update(4, np.empty((0, 3)), p + 3.0, t_s=0.1)                 # nowhere near: a new track
@@ -73,6 +74,22 @@ def test_a_group_unlike_a_uav_stamps_its_track_without_counting_as_seen():
     assert c.tracks == []                        # unmet for N scans: both dropped
     with pytest.raises(InputError, match="need the scan time"):
         c.update(8, np.empty((0, 3)), p)
+
+
+def test_a_failure_after_a_pass_is_a_relapse_one_before_it_is_not():
+    c = Confirmer(m=2, n=3, radius_m=1.0)
+    p = np.array([[5.0, 0.0, -3.0]])
+    c.update(1, np.empty((0, 3)), p, t_s=0.0)                       # entering: fails first
+    (track, _), = c.update(2, p + 0.1, t_s=0.025)                   # then passes
+    assert track.unlike_t_s == 0.0 and track.relapse_t_s == -np.inf
+    c.update(3, np.empty((0, 3)), p + 0.3, t_s=0.05)                # fails again: a relapse
+    assert track.relapse_t_s == 0.05 and track.unlike_t_s == 0.05
+    for k in range(4, 12):                                          # walks on, failing
+        c.update(k, np.empty((0, 3)), p + 0.2 * k, t_s=0.025 * k)
+    (same, _), = c.update(12, p + 2.4, t_s=0.3)                     # 2.4 m on: the same track
+    assert same is track and same.relapse_t_s == 0.275
+    c.update(13, np.empty((0, 3)), p + 2.5, t_s=0.325, relapse=[False])  # not a relapse kind
+    assert track.unlike_t_s == 0.325 and track.relapse_t_s == 0.275
 
 
 def test_a_candidate_keeps_its_own_track_before_one_of_unlike_groups_alone():

@@ -223,7 +223,7 @@ def test_real_bags_without_a_uav_give_candidates_and_no_fix(tmp_path, capsys, ba
         assert on.count("young") > 50 and on.count("static") > 100
         assert main(["replay", str(DATA / bag), "--publish-unassociated", "--pose", "still",
                      "--out", str(tmp_path / "still")]) == 0
-        assert len(_rows(tmp_path / "still" / "fixes.csv")) == 242
+        assert len(_rows(tmp_path / "still" / "fixes.csv")) == 169
         capsys.readouterr()
     assert main(["replay", str(DATA / bag), "--publish-unassociated", "--height", "0.3",
                  "--out", str(tmp_path / "ground")]) == 0
@@ -232,6 +232,27 @@ def test_real_bags_without_a_uav_give_candidates_and_no_fix(tmp_path, capsys, ba
     assert _rows(tmp_path / "ground" / "fixes.csv") == []
     verdicts = [c["verdict"] for c in _rows(tmp_path / "ground" / "candidates.csv")]
     assert len(verdicts) == len(cands) and verdicts.count("height") >= 72
+
+
+@pytest.mark.slow
+def test_a_person_walking_away_far_off_is_no_unassociated_fix_once_it_has_relapsed(tmp_path,
+                                                                                  capsys):
+    """An excerpt of a held-out bag (tests/data/README.md): a person walks up to the still
+    scanner and away again, failing the chord test on the way in and out, and at 7.5-8.9 m
+    passing the shape tests 17 scans (2.3 s) in a row. With the ground unknown, its chord
+    failures after a pass (relapses) keep it `unsteady` (docs/laser.md, "Real scans");
+    without the relapse rule it gives the 10 fixes the shape memory alone let through."""
+    bag = str(DATA / "leg_tracker_positive_1_excerpt.bag")
+    assert main(["replay", bag, "--publish-unassociated", "--out", str(tmp_path / "on")]) == 0
+    assert "156 scans from" in capsys.readouterr().out
+    assert _rows(tmp_path / "on" / "fixes.csv") == []
+    on = [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")]
+    assert on.count("unsteady") >= 30 and on.count("chord") > 100
+    assert main(["replay", bag, "--publish-unassociated", "--set", "relapse_memory_s=0",
+                 "--out", str(tmp_path / "off")]) == 0
+    fixes = _rows(tmp_path / "off" / "fixes.csv")
+    assert len(fixes) == 10
+    assert all(7.0 <= float(f["range_m"]) <= 9.0 for f in fixes)
 
 
 def test_fix_rows_give_range_and_bearing_in_the_scan_plane_and_x_y_in_the_first_scans_frame():

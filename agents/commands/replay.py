@@ -21,7 +21,8 @@ likeness-tested and confirmed M of N (`swarm_relnav.laser.detect`). A
 recording has no UAV states, so no candidate is explained by a UAV and none becomes a fix unless
 ``--publish-unassociated`` (then with the target ``unknown`` and a
 ``centroid`` centre, provided its track has not failed a shape test within the
-detector's ``shape_memory_s``: else its verdict is ``unsteady``). ``--out DIR``
+detector's ``shape_memory_s``, nor failed the chord test after passing it within
+``relapse_memory_s``: else its verdict is ``unsteady``). ``--out DIR``
 writes ``DIR/scans.csv``, ``DIR/candidates.csv`` (every candidate the segmenter found and the test
 that rejected it, or ``fix``) and ``DIR/fixes.csv`` as it goes, and at the end ``DIR/scene.png``
 (the returns in the frame of the first scan, the scanner's path, the candidates by verdict): a bad

@@ -5,18 +5,22 @@ the track's last position (nearest first, one candidate per track per scan).
 A track is confirmed in a scan when it was seen in at least M of the last N
 scans, that one included. A group that failed a shape test (``unlike``) joins
 the nearest track within ``radius_m`` not met by a candidate in that scan, after
-the candidates, and stamps it with the time of that failure
+the candidates, moves it there and stamps it with the time of that failure
 (`Track.unlike_t_s`), so the detector can refuse a track that looked unlike a
-UAV a moment ago (a walking leg pair passes in a few scans of many). It moves
-only a track of unlike groups alone; where there is none it starts one. A
-candidate takes a track it has been seen in before one of unlike groups alone,
-so without unlike groups confirmation is what it was without them. Tracks not
-met by a candidate or an unlike group for N scans are dropped.
+UAV a moment ago (a walking leg pair passes in a few scans of many). A failure
+marked a possible relapse that meets a track seen before (a failure after a
+pass) stamps `Track.relapse_t_s` too. Carried along by its failures, the track
+of a person who walks on while failing stays one track. Where no track is near,
+an unlike group starts one. A candidate takes a track it has been seen in
+before one of unlike groups alone, so without unlike groups confirmation is
+what it was without them. Tracks not met by a candidate or an unlike group
+for N scans are dropped.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +36,8 @@ class Track:
 
     ``last_scan``: the latest scan that met it (a candidate or an unlike group);
     ``unlike_t_s``: the time (s) of its latest unlike group, -inf if none;
+    ``relapse_t_s``: the time (s) of its latest unlike group marked a possible relapse
+    that met it after it had been seen (a shape failure after a pass), -inf if none;
     ``first_t_s``: the time (s) of the scan that started it (NaN if not given).
     """
 
@@ -40,6 +46,7 @@ class Track:
     seen: list[int] = field(default_factory=list)
     last_scan: int = -1
     unlike_t_s: float = -math.inf
+    relapse_t_s: float = -math.inf
     first_t_s: float = math.nan
 
 
@@ -55,10 +62,12 @@ class Confirmer:
         self._next_id = 0
 
     def update(self, scan_no: int, p_n: np.ndarray, unlike_p_n: np.ndarray | None = None,
-               t_s: float = math.nan) -> list[tuple[Track, bool]]:
+               t_s: float = math.nan,
+               relapse: Sequence[bool] | None = None) -> list[tuple[Track, bool]]:
         """Attach the candidates ``p_n`` (K, 3) of scan ``scan_no``, then its unlike groups
         ``unlike_p_n`` (U, 3) at time ``t_s`` (s; needed with unlike groups, and for
-        `Track.first_t_s`).
+        `Track.first_t_s`); ``relapse`` (U,) says which of them stamp `Track.relapse_t_s`
+        on a track seen before (default: all).
 
         Returns, per candidate, its track and whether the track is confirmed.
         """
@@ -79,9 +88,12 @@ class Confirmer:
                 track = out[k] = self._new_track(p_n[k], scan_no, t_s)
             track.seen.append(scan_no)
         if has_unlike:
-            met = self._attach(scan_no, unlike_p_n, self.tracks, move_seen=False)
-            for k, track in enumerate(met):
-                (track or self._new_track(unlike_p_n[k], scan_no, t_s)).unlike_t_s = t_s
+            for k, track in enumerate(self._attach(scan_no, unlike_p_n, self.tracks)):
+                if track is None:
+                    track = self._new_track(unlike_p_n[k], scan_no, t_s)
+                elif track.seen and (relapse is None or relapse[k]):
+                    track.relapse_t_s = t_s
+                track.unlike_t_s = t_s
         result = []
         for track in out:
             del track.seen[:-self.n]
@@ -95,12 +107,11 @@ class Confirmer:
         self.tracks.append(track)
         return track
 
-    def _attach(self, scan_no: int, p_n: np.ndarray, tracks: list[Track],
-                move_seen: bool = True) -> list[Track | None]:
+    def _attach(self, scan_no: int, p_n: np.ndarray,
+                tracks: list[Track]) -> list[Track | None]:
         """Per point, the nearest of ``tracks`` within ``radius_m`` not yet met in this scan
         (greedy, nearest pairs first; a handful of points and tracks per scan), marked met
-        and moved to the point (a track with candidates seen only if ``move_seen``); None
-        where there is none."""
+        and moved to the point; None where there is none."""
         out: list[Track | None] = [None] * len(p_n)
         if not len(p_n) or not tracks:
             return out
@@ -115,7 +126,6 @@ class Confirmer:
             if out[k] is not None or track.last_scan == scan_no:
                 continue
             track.last_scan = scan_no
-            if move_seen or not track.seen:
-                track.p_n = p_n[k]
+            track.p_n = p_n[k]
             out[k] = track
         return out

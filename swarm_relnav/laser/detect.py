@@ -84,6 +84,11 @@ _NO_POINTS = np.empty((0, 3))
 #: a UAV entering or leaving the plane shows too few rays; not ``attached`` or ``height``,
 #: which say where a group is, not what it looks like.
 _UNLIKE = frozenset((GROUP_TOO_LONG, LIKE_HOLLOW, LIKE_CHORD, LIKE_CONCAVE))
+#: Of those, the one that marks a track that had passed as unlike for ``relapse_memory_s``:
+#: the chord test bounds the cut by the UAV's own least width and span, far beyond the range
+#: noise, so a UAV's cut fails it only while partial, entering or leaving the plane; the
+#: concave and solid tests can fail on a UAV's cut by a few noisy or random readings.
+_RELAPSE = frozenset((LIKE_CHORD,))
 _VERDICT_OF = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent", LIKE_HOLLOW: "hollow",
                LIKE_CHORD: "chord", LIKE_CONCAVE: "concave", LIKE_ATTACHED: "attached",
                LIKE_HEIGHT: "height"}
@@ -107,8 +112,13 @@ class DetectorConfig:
         looks like one in nearly every scan, a walking leg pair only now and then. A
         candidate associated with a UAV, or ambiguous between two, is never held to it (a
         UAV's cut can fail a test as it enters or leaves the plane); one that loses its
-        gate's assignment to another candidate is. 0 turns the test off (shape failures
-        then do not reach the confirmation at all).
+        gate's assignment to another candidate is. 0 turns the test off (with
+        ``relapse_memory_s`` 0 too, shape failures then do not reach the confirmation).
+    relapse_memory_s : the same, for this long (s), after a chord failure of a track that
+        had passed the shape tests before (a relapse, `Track.relapse_t_s`). A UAV's cut
+        fails the chord test only before its first pass (entering the plane) and after its
+        last (leaving it); a walking leg pair passes and fails by turns, and far off passes
+        for a few seconds in a row (docs/laser.md). 0 turns the test off.
     centre : "model" or "centroid".
     centroid_spread_m, model_spread_m : in-plane centre-estimate σ of each method.
     gate_chi2, ambiguity_chi2 : association gate and ambiguity margin on d².
@@ -157,6 +167,7 @@ class DetectorConfig:
     confirm_n: int = 3
     confirm_radius_m: float = 1.0
     shape_memory_s: float = 1.0
+    relapse_memory_s: float = 10.0
     centre: str = "model"
     centroid_spread_m: float = 0.15
     model_spread_m: float = 0.03
@@ -200,11 +211,12 @@ class DetectorConfig:
                 raise InputError(f"DetectorConfig.{name} must be > 0")
         if not (self.ambiguity_chi2 >= 0.0 and self.state_min_std_m >= 0.0
                 and self.chord_min_fraction >= 0.0 and self.min_height_m >= 0.0
-                and self.shape_memory_s >= 0.0 and self.moving_min_age_s >= 0.0
-                and self.scene_parallax_s >= 0.0):
+                and self.shape_memory_s >= 0.0 and self.relapse_memory_s >= 0.0
+                and self.moving_min_age_s >= 0.0 and self.scene_parallax_s >= 0.0):
             raise InputError("DetectorConfig.ambiguity_chi2, state_min_std_m, "
                              "chord_min_fraction, min_height_m, shape_memory_s, "
-                             "moving_min_age_s and scene_parallax_s must be >= 0")
+                             "relapse_memory_s, moving_min_age_s and scene_parallax_s "
+                             "must be >= 0")
         if not (self.scene_voxel_m > 0.0 and self.scene_parallax_m > 0.0
                 and self.scene_gap_s > 0.0 and self.scene_forget_s > 0.0
                 and self.scene_min_hits >= 1 and 0.0 < self.static_min_share <= 1.0):
@@ -573,14 +585,14 @@ class LaserDetector:
         if idx.size < max(cfg.min_rays_floor, 1):
             self._confirmer.update(self._scan_no, np.empty((0, 3)))
             return []
-        cands, unlike_s = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
+        cands, unlike_s, relapse = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
         cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
-        unlike_p_n = (p_s_n + unlike_s @ C_ns.T if len(unlike_s) and cfg.shape_memory_s > 0.0
-                      else None)
+        memory = cfg.shape_memory_s > 0.0 or cfg.relapse_memory_s > 0.0
+        unlike_p_n = p_s_n + unlike_s @ C_ns.T if len(unlike_s) and memory else None
         confirmed = []
         for (rays, cen, k), (track, ok) in zip(
                 cands, self._confirmer.update(self._scan_no, cand_p_n, unlike_p_n,
-                                              float(scan.t_s)), strict=True):
+                                              float(scan.t_s), relapse), strict=True):
             if ok:
                 confirmed.append((rays, cen, track, k))
             else:
@@ -602,10 +614,11 @@ class LaserDetector:
 
     def _candidates(self, scan: LaserScan, idx: np.ndarray, sigma_r: np.ndarray,
                     C_ns: np.ndarray, p_s_n: np.ndarray,
-                    gates: tuple[np.ndarray, ...] | None) -> tuple[list, np.ndarray]:
+                    gates: tuple[np.ndarray, ...] | None) -> tuple[list, np.ndarray, list[bool]]:
         """Groups of the returns ``idx`` that pass the size and likeness tests, with their
-        centroid centres and their index in ``last_candidates``; and the mean-range points
-        (U, 3) in frame s of the groups that failed a shape test (`_UNLIKE`).
+        centroid centres and their index in ``last_candidates``; the mean-range points
+        (U, 3) in frame s of the groups that failed a shape test (`_UNLIKE`), and per such
+        group whether its failure can be a relapse (`_RELAPSE`).
 
         Lone returns, segmentation, joining of split pieces, the size tests and the
         likeness tests (step 6): `swarm_relnav.laser.segment.classify_groups`.
@@ -621,7 +634,7 @@ class LaserDetector:
             cfg.see_through_max_rays, cfg.background_margin_m,
             math.nan if cfg.ground_d_m is None else cfg.ground_d_m, cfg.min_height_m)
         self.stats.segments += n_segments
-        out, unlike = [], []
+        out, unlike, relapse = [], [], []
         for a, b, code, (mean_r, bearing, size) in zip(g_start.tolist(), g_stop.tolist(),
                                                        verdicts.tolist(), stats.tolist(),
                                                        strict=True):
@@ -636,11 +649,12 @@ class LaserDetector:
                 self._set_verdict(k, _VERDICT_OF[code])
                 if code in _UNLIKE:
                     unlike.append((mean_r * math.cos(bearing), mean_r * math.sin(bearing), 0.0))
+                    relapse.append(code in _RELAPSE)
                 continue
             cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
             out.append((rays, cen, k))
-        return out, (np.array(unlike) if unlike else _NO_POINTS)
+        return out, (np.array(unlike) if unlike else _NO_POINTS), relapse
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
@@ -662,7 +676,8 @@ class LaserDetector:
                 if not cfg.publish_unassociated:
                     self._set_verdict(k, "unassociated")
                     continue
-                if float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s:
+                if (float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s
+                        or float(scan.t_s) - track.relapse_t_s < cfg.relapse_memory_s):
                     self._set_verdict(k, "unsteady")
                     continue
                 if (self._moving and cfg.moving_min_age_s > 0.0
