@@ -17,11 +17,13 @@ grow with the number of agents, not with its square (a full mesh of N peers
 holds N(N-1)/2 links). The router forwards a sample only to the clients
 whose subscriptions match it. Before the first step each session exchanges
 probe samples with every other through the router until all have arrived
-(links up, subscriptions declared). The buses batch their puts and pull
+(links up, subscriptions declared). The buses hold their puts and pull
 their subscriptions (`RelnavBus` ``batch``, ``pull``): each phase's messages
-go out together, and they are decoded on this thread when the barrier
-collects them, so Zenoh's threads never wait for the GIL. The bus latency
-(``bus.latency_*``) therefore runs from a put to the barrier's collection.
+go out together when the barrier flushes the buses (one wake-up of Zenoh's
+transmit and routing tasks per phase, not one per message), and they are
+decoded on this thread when the barrier collects them, so Zenoh's threads
+never wait for the GIL. The bus latency (``bus.latency_*``) therefore runs
+from a publish to the barrier's collection.
 """
 
 from __future__ import annotations
@@ -219,6 +221,8 @@ class SwarmRunner:
         return boxes
 
     def _barrier(self) -> None:
+        for bus in self.buses:
+            bus.flush()
         if not self._published:
             return
         expected: dict[int, set[tuple[str, int]]] = {}

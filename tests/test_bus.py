@@ -316,7 +316,7 @@ def test_full_queue_drops_oldest_and_counts(peer_buses):
     assert sub.dropped == 7 and b.counters().queue_dropped == 7
 
 
-def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
+def test_pull_bus_decodes_on_drain_and_batch_bus_holds_puts_until_flush():
     port = free_tcp_port()
     a = RelnavBus.open(zenoh_config("peer", listen=[f"tcp/127.0.0.1:{port}"]), batch=True)
     b = RelnavBus.open(zenoh_config("peer", connect=[f"tcp/127.0.0.1:{port}"],
@@ -327,11 +327,14 @@ def test_pull_bus_decodes_on_drain_and_batch_bus_is_not_express():
         sub = b.subscribe(state_key("uav1"), maxlen=3)
         wait_matched(a.session, state_key("uav1"))
         a.publish_state(make_state())
+        assert sub.get(timeout=0.2) is None           # held until flushed
+        assert a.flush() == 1
         rec = sub.get(timeout=5)
         assert rec is not None and (rec.msg.seq, rec.seq_status) == (0, "first")
         assert sub.get(timeout=0.01) is None
         for _ in range(1, 6):
             a.publish_state(make_state())
+        assert a.flush() == 5 and a.flush() == 0
         wait_until(lambda: len(samples) == 6, 5.0, "len(samples) == 6")
         time.sleep(0.2)               # not a synchronisation: time for a seventh to arrive
         assert sub.delivered == 1                     # decoded only when drained

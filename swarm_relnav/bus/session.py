@@ -18,9 +18,11 @@ scan      BACKGROUND          DROP        no       bulky (2 kB), optional loggin
 ========  ==================  ==========  =======  ===========================================
 
 ``express`` sends the message at once instead of batching it with others. A bus
-opened with ``batch=True`` batches every type: for a process that publishes a
-burst and then waits for all of it (the swarm simulator's delivery barrier),
-where sending each message at once costs time and gains nothing.
+opened with ``batch=True`` holds every put, in order, until `RelnavBus.flush`, and
+then sends them with express off: for a process that publishes a burst and then
+waits for all of it (the swarm simulator's delivery barrier), where sending each
+message as it is made wakes Zenoh's transmit and routing tasks once per message
+and gains nothing.
 
 Sequence numbers. `RelnavBus.publish` numbers every message itself: ``seq`` is
 0, 1, 2, ... per key (the key names the sender, so per sender and key, DESIGN
@@ -127,7 +129,8 @@ class RelnavBus:
     clock : receive-time source for `Received.t_rx` and `AliveEvent.t_rx`, s
         (pass the agent's swarm clock to measure latency against a message's ``t``).
     owns_session : close ``session`` in `close`.
-    batch : publish every type with Zenoh's express off (see the module docstring).
+    batch : hold every put until `flush`, then send with Zenoh's express off (see the
+        module docstring).
     pull : make every `subscribe` a pull subscription (`Subscription`): decoded
         when drained, no Python on Zenoh's threads.
     """
@@ -150,6 +153,7 @@ class RelnavBus:
         self._watchers: list[LivelinessWatcher] = []
         self._probes: list[LinkProbe] = []
         self._tokens: dict[str, zenoh.LivelinessToken] = {}
+        self._held: list[tuple[str, zenoh.Publisher, bytes]] = []
         self.published = 0
 
     @classmethod
@@ -189,7 +193,7 @@ class RelnavBus:
 
         ``seq`` becomes this bus's next number on the key (0, 1, 2, ...), whatever
         ``msg`` was built with. Returns the message as sent; its key is
-        ``key_of(sent, bus.swarm)``.
+        ``key_of(sent, bus.swarm)``. A ``batch`` bus sends it at the next `flush`.
         """
         key = key_of(msg, self.swarm)
         with self._lock:
@@ -198,13 +202,24 @@ class RelnavBus:
         sent = _numbered(msg, seq)
         payload = encode(sent)
         pub = self._publisher(key, QOS[type(msg)])
-        try:
-            pub.put(payload)
-        except zenoh.ZError as exc:
-            raise BusError(f"put on {key}: {zenoh_reason(exc)}") from None
+        if self._batch:
+            with self._lock:
+                self._held.append((key, pub, payload))
+                self.published += 1
+            return sent
+        _put(key, pub, payload)
         with self._lock:
             self.published += 1
         return sent
+
+    def flush(self) -> int:
+        """Send the puts a ``batch`` bus holds, in the order they were published; returns
+        how many."""
+        with self._lock:
+            held, self._held = self._held, []
+        for key, pub, payload in held:
+            _put(key, pub, payload)
+        return len(held)
 
     def wait_matched(self, msg: Message, timeout_s: float) -> bool:
         """Wait until a subscriber matches the key ``msg`` is published on; False after
@@ -294,7 +309,10 @@ class RelnavBus:
         )
 
     def close(self) -> None:
-        """Undeclare everything this bus declared; close the session if it owns it."""
+        """Send what a ``batch`` bus holds, undeclare everything this bus declared, and
+        close the session if it owns it."""
+        if not self.session.is_closed():
+            self.flush()
         with self._lock:
             subs, self._subscriptions = self._subscriptions, []
             watchers, self._watchers = self._watchers, []
@@ -313,6 +331,13 @@ class RelnavBus:
             p.undeclare()
         if self._owns_session and not self.session.is_closed():
             self.session.close()
+
+
+def _put(key: str, pub: zenoh.Publisher, payload: bytes) -> None:
+    try:
+        pub.put(payload)
+    except zenoh.ZError as exc:
+        raise BusError(f"put on {key}: {zenoh_reason(exc)}") from None
 
 
 def _typed(msg: Message, cls: type) -> Message:
