@@ -82,6 +82,8 @@ class UgvAgent(Agent):
         self.in_view = uavs_in_view(spec, sc.uavs, self.geometry.range_max_m, margin_m)
         self.states = self.inbox(*(state_key(u, bus.swarm) for u in self.in_view),
                                  expected=NavState)
+        self._view_rows = np.array([world.uav_ids.index(u) for u in self.in_view], dtype=int)
+        self._view_reach_m = np.array([world.uav_reach_m[u] for u in self.in_view])
         # The rover's belief of its own pose: the scenario's truth plus a drawn error, or
         # what its autopilot reports (`agents.mavlink_imu.MavlinkPose`).
         self.pose_source = pose_source
@@ -197,16 +199,11 @@ class UgvAgent(Agent):
     def _near_uavs(self, t: float, C_ns: np.ndarray, p_s_n: np.ndarray) -> list[str]:
         """UAVs in view whose box can cut this sweep's plane within range (cheap,
         interpolated truth)."""
-        near = []
-        normal = C_ns[:, 2]
-        p_n = self.world.uav_p_n_fast(t)
-        for uid in self.in_view:
-            d = p_n[uid] - p_s_n
-            reach = self.world.uav_reach_m[uid]
-            if abs(float(d @ normal)) < reach + 0.5 and float(d @ d) < (
-                    self.geometry.range_max_m + reach) ** 2:
-                near.append(uid)
-        return near
+        d = self.world.uav_p_n_fast_rows(t)[self._view_rows] - p_s_n
+        reach = self._view_reach_m
+        near = (np.abs(d @ C_ns[:, 2]) < reach + 0.5) & (
+            np.einsum("ij,ij->i", d, d) < (self.geometry.range_max_m + reach) ** 2)
+        return [self.in_view[i] for i in np.flatnonzero(near)]
 
     def _simulate(self, t0: float, phi: float) -> tuple:
         """One sweep: ray-cast only when a UAV can be in it, else the cached static scene."""

@@ -151,11 +151,13 @@ class World:
         self._grid_k = -1
         self._sweep_chunk = -1
         self._sweep_truth: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-        self._sweep_boxes: dict[tuple, Cuboid] = {}
+        self._sweep_boxes: dict[tuple, list[Cuboid]] = {}
         self._still_boxes: dict[str, Cuboid] = {}
         self._grid = np.empty((0, 401, 3))
         self._fast_t: float | None = None
         self._fast_p: dict[str, np.ndarray] = {}
+        self._fast_rows = np.empty((0, 3))
+        self.uav_ids = list(self.uav_traj)
         self.clutter = [Cuboid(np.array(b.centre_n_m), rot_z(b.yaw_rad), np.array(b.size_m))
                         for b in sc.clutter]
         # Each rover's own pose error: a constant offset drawn once (its navigation is
@@ -213,15 +215,20 @@ class World:
 
     def _sweep_box(self, agent_id: str, t0: float, offsets_s: tuple[float, ...], g: int,
                    size_m: np.ndarray, dz_m: float = 0.0) -> Cuboid:
-        """The box of ``agent_id`` at sub-sweep ``g``, built once per sweep for all rovers."""
-        key = (agent_id, t0, offsets_s, g)
-        box = self._sweep_boxes.get(key)
-        if box is None:
-            p, C = self.sweep_truth(agent_id, t0, offsets_s)
-            box = Cuboid(p[g] + np.array([0.0, 0.0, dz_m]), C[g], size_m)
-            if _sweep_index(t0) is not None:
-                self._sweep_boxes[key] = box      # dropped with its chunk
-        return box
+        """The box of ``agent_id`` at sub-sweep ``g``; on the scan grid, the boxes of a whole
+        2 s chunk of sweeps are built at once (`Cuboid.along`) and shared by every rover."""
+        k = _sweep_index(t0)
+        p, C = self.sweep_truth(agent_id, t0, offsets_s)
+        if k is None:
+            return Cuboid(p[g] + np.array([0.0, 0.0, dz_m]), C[g], size_m)
+        key = (agent_id, offsets_s)
+        boxes = self._sweep_boxes.get(key)
+        if boxes is None:
+            p_all, C_all = self._sweep_truth[key]
+            boxes = self._sweep_boxes[key] = Cuboid.along(
+                (p_all + np.array([0.0, 0.0, dz_m])).reshape(-1, 3), C_all.reshape(-1, 3, 3),
+                size_m)                                       # dropped with its chunk
+        return boxes[(k - self._sweep_chunk * _SWEEP_CHUNK) * len(offsets_s) + g]
 
     def uav_boxes_sweep(self, t0: float, offsets_s: tuple[float, ...],
                         only) -> list[list[Cuboid]]:
@@ -249,8 +256,13 @@ class World:
         accelerations flown here. For cheap visibility tests, not for ray casting.
         The mapping and its arrays are shared by every caller at ``t``: read only.
         """
+        self.uav_p_n_fast_rows(t)
+        return self._fast_p
+
+    def uav_p_n_fast_rows(self, t: float) -> np.ndarray:
+        """`uav_p_n_fast` as one array (N, 3), a row per UAV in `uav_ids` order (read only)."""
         if self._fast_t == t:
-            return self._fast_p
+            return self._fast_rows
         k = int(t // 2.0)
         if self._grid_k != k:
             tg = k * 2.0 + np.arange(401) * 0.005
@@ -262,8 +274,9 @@ class World:
         f = x - i
         g0 = self._grid[:, i]
         p = g0 + f * (self._grid[:, i + 1] - g0)
-        self._fast_t, self._fast_p = t, dict(zip(self.uav_traj, p, strict=True))
-        return self._fast_p
+        self._fast_t, self._fast_rows = t, p
+        self._fast_p = dict(zip(self.uav_traj, p, strict=True))
+        return p
 
     def uav_p_n(self, t: float) -> dict[str, np.ndarray]:
         return {uid: traj.p_n(t) for uid, traj in self.uav_traj.items()}

@@ -141,3 +141,22 @@ def test_bad_inputs_raise_input_error():
     with pytest.raises(InputError, match="number of targets"):
         simulate_sweep(geom, 0.0, lambda t: (np.eye(3), np.zeros(3)),
                        lambda t: [Cuboid([5, 0, 0])] * (1 if t < 0.01 else 2))
+
+
+def test_boxes_along_a_path_equal_boxes_built_one_by_one():
+    rng = np.random.default_rng(4)
+    p_n = rng.normal(0.0, 10.0, (6, 3))
+    C_nb = np.array([rotvec_to_dcm(rng.normal(size=3)) for _ in range(6)])
+    boxes = Cuboid.along(p_n, C_nb, [1.0, 0.7, 0.5])
+    for box, p, C in zip(boxes, p_n, C_nb, strict=True):
+        one = Cuboid(p, C, [1.0, 0.7, 0.5])
+        assert box.packed.tobytes() == one.packed.tobytes()
+        assert np.array_equal(box.p_n, one.p_n) and np.array_equal(box.C_nb, one.C_nb)
+        assert not (box.packed.flags.writeable or box.p_n.flags.writeable
+                    or box.size_m.flags.writeable)
+    bad = C_nb.copy()
+    bad[3] *= 2.0
+    with pytest.raises(InputError, match="rotation"):
+        Cuboid.along(p_n, bad, [1.0, 0.7, 0.5])
+    with pytest.raises(InputError, match="shapes"):
+        Cuboid.along(p_n, C_nb[:5], [1.0, 0.7, 0.5])

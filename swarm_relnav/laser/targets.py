@@ -40,6 +40,21 @@ def _proper_rotation(m: list, tol: float = 1e-6) -> bool:
     return det > 0.0
 
 
+def _check_row(vals: list[float], p_n, C_nb, size_m) -> float:
+    """Check one packed row (its first 15 entries as Python floats); return the
+    bounding-sphere radius. ``p_n``, ``C_nb``, ``size_m``: the inputs, for the messages."""
+    if not all(map(math.isfinite, vals[0:3])):
+        raise InputError(f"Cuboid.p_n must be 3 finite numbers, got {p_n!r}")
+    if not all(map(math.isfinite, vals[3:12])):
+        raise InputError("Cuboid.C_nb must be a finite 3x3 matrix")
+    if not _proper_rotation(vals[3:12]):
+        raise InputError("Cuboid.C_nb must be a proper rotation matrix")
+    hx, hy, hz = vals[12:15]
+    if not (math.isfinite(hx + hy + hz) and min(hx, hy, hz) > 0.0):
+        raise InputError(f"Cuboid.size_m must be 3 positive numbers, got {size_m!r}")
+    return math.sqrt(hx * hx + hy * hy + hz * hz)
+
+
 @dataclass(frozen=True)
 class Cuboid:
     """A box target.
@@ -64,8 +79,8 @@ class Cuboid:
 
     def __post_init__(self) -> None:
         # Checked on Python floats of one packed row: a simulator builds thousands per second.
-        p = np.array(self.p_n, dtype=float)
-        C = np.array(self.C_nb, dtype=float)
+        p = np.asarray(self.p_n, dtype=float)
+        C = np.asarray(self.C_nb, dtype=float)
         size = np.array(self.size_m, dtype=float)
         if p.shape != (3,):
             raise InputError(f"Cuboid.p_n must be 3 finite numbers, got {self.p_n!r}")
@@ -77,20 +92,48 @@ class Cuboid:
         row[0:3] = p
         row[3:12] = C.ravel()
         row[12:15] = 0.5 * size
-        vals = row.tolist()
-        if not all(map(math.isfinite, vals[0:3])):
-            raise InputError(f"Cuboid.p_n must be 3 finite numbers, got {self.p_n!r}")
-        if not all(map(math.isfinite, vals[3:12])):
-            raise InputError("Cuboid.C_nb must be a finite 3x3 matrix")
-        if not _proper_rotation(vals[3:12]):
-            raise InputError("Cuboid.C_nb must be a proper rotation matrix")
-        hx, hy, hz = vals[12:15]
-        if not (math.isfinite(hx + hy + hz) and min(hx, hy, hz) > 0.0):
-            raise InputError(f"Cuboid.size_m must be 3 positive numbers, got {self.size_m!r}")
-        row[15] = math.sqrt(hx * hx + hy * hy + hz * hz)
-        for name, arr in (("p_n", p), ("C_nb", C), ("size_m", size), ("packed", row)):
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+        row[15] = _check_row(row.tolist(), self.p_n, self.C_nb, self.size_m)
+        row.setflags(write=False)
+        size.setflags(write=False)
+        # Frozen: set once, here; p_n and C_nb are views into the read-only packed row.
+        self.__dict__.update(p_n=row[0:3], C_nb=row[3:12].reshape(3, 3), size_m=size,
+                             packed=row)
+
+    @classmethod
+    def along(cls, p_n: np.ndarray, C_nb: np.ndarray, size_m=UAV_SIZE_M) -> list[Cuboid]:
+        """The same box at N poses (a moving target's truth at N instants): box i is
+        ``Cuboid(p_n[i], C_nb[i], size_m)``, built in one go.
+
+        Parameters
+        ----------
+        p_n : array_like, shape (N, 3)
+            Centres in n (m).
+        C_nb : array_like, shape (N, 3, 3)
+            Rotations from the box's body frame to n.
+        size_m : array_like, shape (3,)
+            Edge lengths (m), shared by the N boxes.
+        """
+        p = np.asarray(p_n, dtype=float)
+        C = np.asarray(C_nb, dtype=float)
+        size = np.array(size_m, dtype=float)
+        n = len(p)
+        if p.shape != (n, 3) or C.shape != (n, 3, 3) or size.shape != (3,):
+            raise InputError(f"Cuboid.along: shapes {p.shape}, {C.shape}, {size.shape} are not "
+                             f"(N, 3), (N, 3, 3), (3,)")
+        rows = np.empty((n, 16))
+        rows[:, 0:3] = p
+        rows[:, 3:12] = C.reshape(n, 9)
+        rows[:, 12:15] = 0.5 * size
+        rows[:, 15] = [_check_row(vals, p_n, C_nb, size_m) for vals in rows.tolist()]
+        rows.setflags(write=False)
+        size.setflags(write=False)
+        boxes = []
+        for row in rows:      # views of the read-only rows, as in __post_init__
+            box = object.__new__(cls)
+            box.__dict__.update(p_n=row[0:3], C_nb=row[3:12].reshape(3, 3), size_m=size,
+                                packed=row)
+            boxes.append(box)
+        return boxes
 
     @property
     def half_m(self) -> np.ndarray:
