@@ -258,7 +258,7 @@ def test_publish_helpers_check_type(peer_buses):
 def test_publish_numbers_each_key_from_zero(peer_buses):
     a, b = peer_buses
     sub = b.subscribe("relnav/default/**")
-    for m in (make_state(), make_health()):
+    for m in (make_state(), make_health(), make_state(src="uav2")):
         wait_matched(a.session, key_of(m))
     sent = [a.publish_state(make_state(seq=9)), a.publish_health(make_health(seq=9)),
             a.publish_state(make_state(seq=9)), a.publish_state(make_state(src="uav2", seq=9)),
