@@ -79,6 +79,8 @@ def test_bag_statistics(tmp_path, capsys):
     (lambda d: None, ["absent.bag", "--height", "-1"], "argument --height: must lie in"),
     (lambda d: (d / "x.scip").write_bytes(_scip_capture()), ["x.scip", "--topic", "/s"],
      "--topic applies to bags only"),
+    (lambda d: _damaged_ros1_bag(d / "damaged.bag"), ["damaged.bag"],
+     "damaged.bag: not a readable ROS1/ROS2 bag (AssertionError in read_index_data)"),
 ])
 def test_bad_input_is_one_line_no_traceback(tmp_path, capsys, make, args, words):
     make(tmp_path)
@@ -268,3 +270,113 @@ def test_fix_rows_give_range_and_bearing_in_the_scan_plane_and_x_y_in_the_first_
     (row,) = fix_rows(4, [fix], pose)
     assert row[:4] == (4, 3.0, 5.0, pytest.approx(0.0, abs=1e-12))
     assert row[-2:] == (1.0, 7.0)
+
+
+def _ros1_bag(path, scans):
+    """A ROS1 bag of LaserScans on /scan: ``scans`` is a list of dicts of message fields
+    (angle_min, angle_max, angle_increment, scan_time, time_increment, ranges)."""
+    from rosbags.rosbag1 import Writer as Writer1
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    T = store.types
+    with Writer1(path) as w:
+        conn = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=store)
+        for k, f in enumerate(scans):
+            t_ns = 5 * 10**9 + k * 75_000_000
+            msg = T["sensor_msgs/msg/LaserScan"](
+                header=T["std_msgs/msg/Header"](
+                    seq=k, stamp=T["builtin_interfaces/msg/Time"](sec=t_ns // 10**9,
+                                                                  nanosec=t_ns % 10**9),
+                    frame_id="laser"),
+                angle_min=f["angle_min"], angle_max=f["angle_max"],
+                angle_increment=f["angle_increment"], time_increment=f["time_increment"],
+                scan_time=f["scan_time"], range_min=0.15, range_max=12.0,
+                ranges=np.asarray(f["ranges"], dtype=np.float32),
+                intensities=np.zeros(0, dtype=np.float32))
+            w.write(conn, t_ns, store.serialize_ros1(msg, conn.msgtype))
+
+
+def _rplidar_scan(scan_time, n=360, ranges=None):
+    """An rplidar_ros scan: 360 rays from -pi + 1 deg to pi, the revolution timed by the
+    driver (float32 fields, as on the wire)."""
+    inc = np.float32(2.0 * np.pi / n)
+    return {"angle_min": float(np.float32(-np.pi) + inc), "angle_max": float(np.float32(np.pi)),
+            "angle_increment": float(inc), "scan_time": scan_time,
+            "time_increment": scan_time / (n - 1),
+            "ranges": np.full(n, 4.0) if ranges is None else ranges}
+
+
+def _damaged_ros1_bag(path):
+    """A ROS1 bag whose index record claims one entry more than it holds (rosbags asserts)."""
+    import struct
+
+    _ros1_bag(path, [_rplidar_scan(0.07) for _ in range(3)])
+    data = bytearray(path.read_bytes())
+    at = data.find(b"\x0a\x00\x00\x00count=") + 10        # the index record's entry count
+    data[at:at + 4] = struct.pack("<I", struct.unpack("<I", data[at:at + 4])[0] + 1)
+    path.write_bytes(bytes(data))
+
+
+def test_a_scan_whose_timing_varies_keeps_its_layout_and_times_its_own_rays(tmp_path, capsys):
+    """rplidar_ros reports each revolution's measured scan_time: the layout is the same,
+    each scan's rays are timed by its own scan_time."""
+    from swarm_relnav.laser.rosbag import read_laserscans
+
+    times = [0.053, 0.098, 0.0728, 0.0722, 0.0735]
+    _ros1_bag(tmp_path / "rp.bag", [_rplidar_scan(s) for s in times])
+    scans = list(read_laserscans(tmp_path / "rp.bag"))
+    assert [s.geometry.scan_period_s for s in scans] == pytest.approx(times)
+    assert all(s.geometry.layout_change(scans[0].geometry) == "" for s in scans)
+    for s, period in zip(scans, times, strict=True):
+        assert s.ray_times_s[-1] - s.t_s == pytest.approx(period * 359 / 360)
+    assert main(["replay", str(tmp_path / "rp.bag"), "--publish-unassociated"]) == 0
+    assert "5 scans from" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"angle_increment": 0.0174, "angle_max": float(np.float32(-np.pi)) + 360 * 0.0174},
+     "ray step 0.9969 deg, was 1.0000"),
+    ({"ranges": np.full(300, 4.0), "angle_max": float(np.float32(-np.pi) + 300 * 0.0174533)},
+     "300 rays, was 360"),
+])
+def test_a_real_change_of_ray_layout_says_what_changed(tmp_path, capsys, change, words):
+    _ros1_bag(tmp_path / "mixed.bag", [_rplidar_scan(0.07), {**_rplidar_scan(0.07), **change}])
+    assert main(["replay", str(tmp_path / "mixed.bag")]) == 2
+    err = capsys.readouterr().err
+    assert f"scan 1 changes the ray layout ({words}" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("n, amin, amax, kept", [
+    (1147, -np.pi, np.pi, 1146),        # -pi..pi in float32: 1146 steps exceed 2 pi by 3e-7
+    (360, 0.0, 6.28319, 359),           # gazebo's 0..2 pi, 2 pi written as 6.28319
+    (360, -np.pi + np.pi / 180, np.pi, 360),   # rplidar_ros: -pi + 1 step..pi, no repeat
+])
+def test_a_last_ray_that_repeats_the_first_one_revolution_on_is_dropped(n, amin, amax, kept):
+    from types import SimpleNamespace
+
+    from swarm_relnav.laser.rosbag import scan_from_msg
+
+    f32 = lambda x: float(np.float32(x))   # noqa: E731
+    inc = f32((f32(amax) - f32(amin)) / (n - 1))
+    ranges = np.arange(n, dtype=np.float32) % 7 + 1.0
+    msg = SimpleNamespace(angle_min=f32(amin), angle_max=f32(amax), angle_increment=inc,
+                          time_increment=0.0, scan_time=0.1, range_min=0.12, range_max=12.0,
+                          ranges=ranges, intensities=np.zeros(0, np.float32),
+                          header=SimpleNamespace(stamp=SimpleNamespace(sec=1, nanosec=0)))
+    scan = scan_from_msg(msg)
+    assert scan.geometry.n_rays == kept
+    assert np.array_equal(scan.ranges_m, ranges[:kept])
+    assert (kept - 1) * scan.geometry.dtheta_rad < 2.0 * np.pi
+
+
+def test_rays_that_overlap_by_more_than_rounding_are_refused():
+    from types import SimpleNamespace
+
+    from swarm_relnav.laser.rosbag import BagError, scan_from_msg
+
+    msg = SimpleNamespace(angle_min=0.0, angle_max=6.3, angle_increment=0.0175, time_increment=0.0,
+                          scan_time=0.1, range_min=0.12, range_max=12.0,
+                          ranges=np.ones(361, np.float32), intensities=np.zeros(0, np.float32),
+                          header=SimpleNamespace(stamp=SimpleNamespace(sec=1, nanosec=0)))
+    with pytest.raises(BagError, match="span more than one revolution"):
+        scan_from_msg(msg, "m")

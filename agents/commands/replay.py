@@ -29,7 +29,9 @@ that rejected it, or ``fix``) and ``DIR/fixes.csv`` as it goes, and at the end `
 message deep in a file ends the run with one line naming it (message index
 or SCIP line) and keeps everything before it. Every bad input (missing
 file, garbled SCIP, bag without the topic, inconsistent LaserScan, a change
-of ray layout mid-file) ends with one line naming it.
+of ray layout mid-file: ray count, angles or range window, named) ends with one
+line naming it. A scan's timing may vary (drivers that time each revolution):
+each scan's rays are timed by its own ``scan_time``.
 """
 
 from __future__ import annotations
@@ -283,9 +285,8 @@ def run(args: argparse.Namespace) -> int:
                     if args.pose == "scan-match":
                         matcher = ScanMatcher(g.theta_rad, g.range_min_m,
                                               g.range_max_m - config.max_range_tol_m)
-                elif g != det.geometry:
-                    raise InputError(f"{path}: scan {i} changes the ray layout "
-                                     f"({g.n_rays} rays, was {det.geometry.n_rays})")
+                elif change := g.layout_change(det.geometry):
+                    raise InputError(f"{path}: scan {i} changes the ray layout ({change})")
                 pose = _HELD if matcher is None else matcher.update(scan.ranges_m, scan.t_s)
                 poses[pose.state] += 1
                 fixes = det.process(scan, _SCANNER_AT_ORIGIN if matcher is None else

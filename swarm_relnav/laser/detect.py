@@ -521,7 +521,8 @@ class LaserDetector:
         Parameters
         ----------
         scan : LaserScan
-            Same ray layout as ``geometry``.
+            Same ray layout as ``geometry``; its rays are timed by its own geometry (a
+            driver may time each revolution).
         pose : ObserverPose
             UGV pose, encoder angle and their uncertainties at the scan.
         uav_states : sequence of NavState
@@ -640,7 +641,7 @@ class LaserDetector:
                                                        strict=True):
             rays = idx[a:b]
             k = len(self._cand_rows)
-            t_mid = scan.t_s + float(geom.ray_offsets_s[rays[rays.size // 2]])
+            t_mid = scan.t_s + float(scan.geometry.ray_offsets_s[rays[rays.size // 2]])
             self._cand_rows.append((t_mid, mean_r, bearing, size, rays.size))
             self._verdicts.append("fix")
             if code not in (GROUP_TOO_FEW_RAYS, GROUP_TOO_LONG):
@@ -660,7 +661,7 @@ class LaserDetector:
                confirmed: list, states: list[NavState], r: np.ndarray,
                sigma_r: np.ndarray) -> list[RelativeFix]:
         geom, cfg = self.geometry, self.config
-        times = [scan.t_s + geom.ray_offsets_s[rays[rays.size // 2]]
+        times = [scan.t_s + scan.geometry.ray_offsets_s[rays[rays.size // 2]]
                  for rays, _, _, _ in confirmed]
         chain = [propagate_fix(cen.x_s, cen.cov_s, self.mount, pose) for _, cen, _, _ in confirmed]
         det_p = np.array([c.p_n for c in chain])

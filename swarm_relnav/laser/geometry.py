@@ -9,6 +9,7 @@ revolution per ``scan_period_s``; ray ``r`` is measured
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -91,6 +92,29 @@ class ScanGeometry:
         """The real UTM-30LX: steps 0..1080, step 540 on x_s, 0.25° apart."""
         step = 2.0 * np.pi / _UTM_STEPS_PER_REV
         return cls(theta1_rad=-_UTM_FRONT_STEP * step, dtheta_rad=step, n_rays=1081)
+
+    def layout_change(self, before: ScanGeometry) -> str:
+        """What changed in the ray layout since ``before``, '' if nothing.
+
+        The layout is the ray count, the first ray's angle, the step and the range window;
+        the timing (``scan_period_s``) is not part of it: drivers that time each revolution
+        (rplidar_ros, ``scan_time`` measured per scan) vary it from scan to scan. Angles
+        agree within 1e-9 rad, ranges within 1e-9 m.
+        """
+        changes = []
+        if self.n_rays != before.n_rays:
+            changes.append(f"{self.n_rays} rays, was {before.n_rays}")
+        for name, now, was in (("first ray", self.theta1_rad, before.theta1_rad),
+                               ("ray step", self.dtheta_rad, before.dtheta_rad)):
+            if not math.isclose(now, was, rel_tol=0.0, abs_tol=1e-9):
+                changes.append(f"{name} {math.degrees(now):.4f} deg, was "
+                               f"{math.degrees(was):.4f}")
+        if not (math.isclose(self.range_min_m, before.range_min_m, rel_tol=0.0, abs_tol=1e-9)
+                and math.isclose(self.range_max_m, before.range_max_m, rel_tol=0.0,
+                                 abs_tol=1e-9)):
+            changes.append(f"range window {self.range_min_m:g}-{self.range_max_m:g} m, was "
+                           f"{before.range_min_m:g}-{before.range_max_m:g}")
+        return "; ".join(changes)
 
     def ray_times_s(self, t0_s: float) -> np.ndarray:
         """Time of each ray (s), shape (n_rays,), for a sweep whose ray 0 is at ``t0_s``."""
