@@ -89,3 +89,34 @@ def test_model_beats_centroid_on_random_poses_with_exact_geometry():
         err_m.append(np.linalg.norm(mod.x_s[:2] - c_s[:2]))
     assert len(err_m) >= 50
     assert np.mean(err_m) < 0.03 < 0.1 < np.mean(err_c)
+
+
+def test_model_fit_is_exact_where_rays_graze_a_face():
+    """Exact geometry, the scanner looking at the UAV's near face and at its top or
+    bottom face at grazing incidence (a vertical plane, the UAV 1.5-4 m away and up to
+    1 m above or below the scanner): the least-squares fit recovers the centre to the
+    millimetre in most poses. Segments cut by the end of the field of view are left out (their
+    hidden part is not in any fit)."""
+    from swarm_relnav.laser import simulate_scan
+    rng = np.random.default_rng(11)
+    C_ns, p_s_n = POSE.scanner_pose(LaserDetector(GEOM).mount)
+    edge = GEOM.theta_rad[[0, -1]]
+    err = []
+    for _ in range(200):
+        C_nb = euler_to_dcm(rng.normal(0, 0.1), rng.normal(0, 0.1), rng.uniform(-np.pi, np.pi))
+        c_s = np.array([rng.uniform(-1.0, 1.0), rng.uniform(1.5, 4.0), rng.uniform(-0.1, 0.1)])
+        box = Cuboid(p_s_n + C_ns @ c_s, C_nb)
+        r = simulate_scan(GEOM, C_ns, p_s_n, [box]).ranges_m
+        rays = np.flatnonzero(~np.isnan(r))
+        if rays.size < 3 or np.any(np.isin(GEOM.theta_rad[rays[[0, -1]]], edge)):
+            continue
+        mod = model_centre(r[rays], GEOM.theta_rad[rays], np.full(rays.size, 0.03), 1e-3,
+                           C_ns.T @ C_nb, box.half_m, c_s[2], 0.03, 0.2)
+        err.append(np.linalg.norm(mod.x_s[:2] - c_s[:2]))
+    err = np.array(err)
+    assert err.size >= 150
+    print(f"model centre, exact geometry: median {np.median(err):.4f} m, "
+          f"75th {np.percentile(err, 75):.4f} m, 95th {np.percentile(err, 95):.4f} m")
+    # Where a face is seen end to end the fit is exact; where one face alone is seen,
+    # its direction keeps the start and the error is of the order of the ray spacing.
+    assert np.median(err) < 1e-3 and np.percentile(err, 75) < 0.02

@@ -7,8 +7,8 @@ the paper reports 0.1–0.42 m.
 ``model`` (the paper's proposal, built here): the UAV's attitude from its own
 NavState fixes the shape of the polygon the scan plane cuts from its cuboid;
 that polygon is slid in the plane until the segment's rays, cast at it,
-hit it where they hit the UAV on average (a fixed-point iteration, see
-`model_centre`). The cut depends on where the box
+hit it at the ranges they measured (weighted least squares by Gauss-Newton,
+see `model_centre`). The cut depends on where the box
 centre lies across the plane (offset ``d`` along z_s); ``d`` comes from the
 UAV's broadcast position, clipped into the box's reach. The out-of-plane
 component of the fix is not observable from one plane: both methods report
@@ -77,16 +77,21 @@ def _mean_point(ranges_m: np.ndarray, theta_rad: np.ndarray) -> tuple[float, flo
 
 
 @kernel
-def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, poly: np.ndarray,
-             rounds: int) -> tuple[bool, float, float]:
+def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
+             poly: np.ndarray, rounds: int) -> tuple[bool, float, float]:
     """Place the cut polygon ``poly`` (V, 2) so the rays hit it where they hit the UAV.
 
     Ray i (direction ``u_i``) meets edge k (from vertex ``a_k`` along ``e_k``) of
-    the polygon shifted by ``t`` at range ``r̂ = ((a_k + t) × e_k) / (u_i × e_k)``
+    the polygon shifted by ``t`` at range ``r̂_i = ((a_k + t) × e_k) / (u_i × e_k)``
     with edge parameter ``s = ((a_k + t) × u_i) / (u_i × e_k)`` in [0, 1]; the
-    nearest such hit is the predicted range. ``t`` moves by the mean of
-    measured minus predicted hit points over the rays that hit (the mean moves
-    one to one with ``t``, so each round is a Gauss-Newton step). Returns
+    nearest such hit is the predicted range. ``t`` minimises
+    ``Σ_i (r_i − r̂_i(t))² / σ_i²`` over the rays that hit, by Gauss-Newton
+    (Nocedal and Wright, *Numerical Optimization*, 2006, §10.3) with the Jacobian
+    ``∂r̂_i/∂t = (e_y, −e_x) / (u_i × e_k)``: a ray grazing a face moves its
+    predicted range by ``1 / sin`` of its incidence angle per metre of ``t``, so
+    grazing rays pin the face's offset strongly and the face's direction not at all.
+    A direction no ray pins (one face seen, its edges not) keeps the start, the
+    hits' mean pushed back by half the polygon's mean radius. Returns
     ``(ok, t_x, t_y)``; not ok when no ray meets the polygon.
     """
     n, n_vert = ranges_m.size, poly.shape[0]
@@ -99,10 +104,11 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, poly: np.ndarray,
     grow = 1.0 + 0.5 * radius / math.hypot(mx, my)
     tx, ty = mx * grow, my * grow
     for _ in range(rounds):
-        sx = sy = 0.0
+        a11 = a12 = a22 = g1 = g2 = 0.0
         m = 0
         for i in range(n):
             best = math.inf
+            jx = jy = 0.0
             for k in range(n_vert):
                 ax, ay = poly[k, 0] + tx, poly[k, 1] + ty
                 nxt = (k + 1) % n_vert
@@ -114,14 +120,36 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, poly: np.ndarray,
                 s_par = (ax * u1[i] - ay * u0[i]) / den
                 if -1e-9 <= s_par <= 1.0 + 1e-9 and 0.0 < r_hat < best:
                     best = r_hat
+                    jx, jy = ey / den, -ex / den
             if best < math.inf:
                 m += 1
-                sx += ranges_m[i] * u0[i] - best * u0[i]
-                sy += ranges_m[i] * u1[i] - best * u1[i]
+                w = 1.0 / (sigma_r_m[i] * sigma_r_m[i])
+                res = ranges_m[i] - best
+                a11 += w * jx * jx
+                a12 += w * jx * jy
+                a22 += w * jy * jy
+                g1 += w * jx * res
+                g2 += w * jy * res
         if m == 0:
             return False, tx, ty
-        tx += sx / m
-        ty += sy / m
+        # Solve the 2x2 normal equations in their eigenbasis; a direction whose
+        # eigenvalue is under 1e-9 of the largest is not pinned and does not move.
+        half_tr, half_diff = 0.5 * (a11 + a22), 0.5 * (a11 - a22)
+        root = math.hypot(half_diff, a12)
+        lam1, lam2 = half_tr + root, half_tr - root
+        if lam1 <= 0.0:
+            return False, tx, ty
+        ang = 0.5 * math.atan2(2.0 * a12, a11 - a22)
+        c, s = math.cos(ang), math.sin(ang)
+        q1 = c * g1 + s * g2
+        q2 = -s * g1 + c * g2
+        d1 = q1 / lam1
+        d2 = q2 / lam2 if lam2 > 1e-9 * lam1 else 0.0
+        dx, dy = c * d1 - s * d2, s * d1 + c * d2
+        tx += dx
+        ty += dy
+        if dx * dx + dy * dy < 1e-12:                       # settled to 1 µm
+            break
     return True, tx, ty
 
 
@@ -168,13 +196,12 @@ def centroid_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.n
 
 def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
                  sigma_theta_rad: float, C_sb: np.ndarray, half_m: np.ndarray, d_m: float,
-                 spread_m: float, across_m: float, rounds: int = 2) -> CentreEstimate | None:
+                 spread_m: float, across_m: float, rounds: int = 8) -> CentreEstimate | None:
     """Fit the known cuboid cut to the hits; None if the plane would miss the box.
 
     The cut polygon is placed at ``t`` and the segment's own rays are cast at
-    it; ``t`` moves by the difference between the measured and the predicted
-    mean of the rays that hit both, until the two agree (the mean moves one
-    to one with ``t``, so each round is a Gauss-Newton step).
+    it; ``t`` minimises the weighted squared differences between the measured
+    and the predicted ranges (`_fit_cut`).
 
     Parameters
     ----------
@@ -191,7 +218,7 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
     spread_m, across_m : float
         As in `centroid_centre`.
     rounds : int
-        Fixed-point rounds.
+        Gauss-Newton rounds at most (a round whose step is under 1 µm is the last).
     """
     ranges_m, theta_rad, sigma_r_m = _hits(ranges_m, theta_rad, sigma_r_m)
     reach = support_half_m(C_sb, half_m)
@@ -199,7 +226,7 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
     poly = box_cut(C_sb, half_m, d)
     if poly is None:
         return None
-    ok, tx, ty = _fit_cut(ranges_m, theta_rad, poly, rounds)
+    ok, tx, ty = _fit_cut(ranges_m, theta_rad, sigma_r_m, poly, rounds)
     if not ok:
         return None
     return _embed((tx, ty), _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad),
