@@ -49,8 +49,8 @@ __all__ = ["UgvAgent", "SCAN_PERIOD_S"]
 log = logging.getLogger(__name__)
 
 SCAN_PERIOD_S = SWEEP_GRID_S
-# The centre model's error common to a crossing's scans: the model centre's measured offset
-# (0.020 m, tests/test_detect_centre.py).
+# The centre model's error common to a crossing's scans: 0.020 m, above the model centre's
+# measured mean offset (0.015 m, max 0.033 m, tests/test_detect_centre.py).
 _CENTRE_COMMON_VAR_M2 = 0.02**2
 
 
