@@ -190,6 +190,18 @@ def test_background_never_learns_a_protected_ray_while_learning():
         BackgroundModel(6, absorb_s=0.0)
 
 
+def test_background_forgets_a_uav_seen_before_its_first_state_when_learning_ends():
+    """A UAV on the ground in the plane before its first NavState: the first learning
+    scans cannot protect it; the rays protected in the last one are learnt as no return."""
+    bg = BackgroundModel(n_rays=6, n_bins=1, learn_scans=3, margin_m=0.1)
+    scan = np.array([4.0, 4.0, 2.0, 2.0, 4.0, 4.0])                # UAV at rays 2, 3
+    guard = np.array([False, False, True, True, False, False])
+    for k, protect in enumerate((None, None, guard)):
+        bg.foreground(scan, 0.0, np.full(6, 0.05), t_s=0.025 * k, protect=protect)
+    np.testing.assert_array_equal(bg.foreground(scan, 0.0, np.full(6, 0.05), t_s=0.1,
+                                                protect=guard), guard)
+
+
 def test_section_width_is_the_uav_cut_across_the_line_of_sight():
     from swarm_relnav.fix import ObserverPose
     from swarm_relnav.laser.mount import TurretMount

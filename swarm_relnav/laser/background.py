@@ -28,8 +28,10 @@ fixed one behave alike:
   rover drives off) is forgotten in the same time;
 - rays flagged ``protect`` (returns near a UAV's broadcast position) are never
   absorbed, not even while learning (they enter the learning buffer as no
-  return): a UAV hovering in the plane, or held in it by the turret, stays
-  foreground.
+  return, and the rays protected in a bin's last learning scan are learnt as
+  no return whatever the earlier scans saw: a UAV on the ground before its
+  first NavState arrived): a UAV hovering in the plane, or held in it by the
+  turret, stays foreground.
 
 The model lives in the scanner frame, per turret-angle bin and ray: it is
 valid only while the rover stands still (`swarm_relnav.laser.detect` resets
@@ -195,7 +197,9 @@ class BackgroundModel:
             b.buffer[b.count] = _median3(free)
             b.count += 1
             if b.count == self.learn_scans:
-                b.range_m = b.buffer.min(axis=0)
+                # Scans before a UAV's first NavState could not protect it: the rays
+                # protected when learning ends are learnt as no return.
+                b.range_m = np.where(protect, np.inf, b.buffer.min(axis=0))
                 b.buffer = None
             return None
         # A turning turret sweeps each bin: compare with the nearest static surface of
