@@ -10,8 +10,10 @@ background too near can only hide a UAV in front of it, never make a false
 fix; and a turret that turns while it learns sees each static surface at
 several angles within one bin. A return is foreground when it is closer than
 the background of its bin and of the two neighbouring bins by more than
-``margin(r) = max(margin_m, k σ_r)``. A UAV that sits in the plane during
-learning is absorbed until it leaves (see the re-seeding below).
+``margin(r) = max(margin_m, k σ_r)``. A UAV that sits in the plane while a bin
+learns is learnt as background only if no NavState protects it by the bin's
+last learning scan; then it stays background until it leaves (see the
+re-seeding below).
 
 After learning, the background keeps learning, on time rather than on scan
 counts so that a turning turret (which visits a bin now and then) and a
