@@ -10,8 +10,10 @@ background too near can only hide a UAV in front of it, never make a false
 fix; and a turret that turns while it learns sees each static surface at
 several angles within one bin. A return is foreground when it is closer than
 the background of its bin and of the two neighbouring bins by more than
-``margin(r) = max(margin_m, k σ_r)``. A UAV that sits in the plane during
-learning is absorbed until it leaves (see the re-seeding below).
+``margin(r) = max(margin_m, k σ_r)``. A UAV that sits in the plane while a bin
+learns is learnt as background only if no NavState protects it by the bin's
+last learning scan; then it stays background until it leaves (see the
+re-seeding below).
 
 After learning, the background keeps learning, on time rather than on scan
 counts so that a turning turret (which visits a bin now and then) and a
@@ -28,8 +30,10 @@ fixed one behave alike:
   rover drives off) is forgotten in the same time;
 - rays flagged ``protect`` (returns near a UAV's broadcast position) are never
   absorbed, not even while learning (they enter the learning buffer as no
-  return): a UAV hovering in the plane, or held in it by the turret, stays
-  foreground.
+  return, and the rays protected in a bin's last learning scan are learnt as
+  no return whatever the earlier scans saw: a UAV on the ground before its
+  first NavState arrived): a UAV hovering in the plane, or held in it by the
+  turret, stays foreground.
 
 The model lives in the scanner frame, per turret-angle bin and ray: it is
 valid only while the rover stands still (`swarm_relnav.laser.detect` resets
@@ -195,7 +199,9 @@ class BackgroundModel:
             b.buffer[b.count] = _median3(free)
             b.count += 1
             if b.count == self.learn_scans:
-                b.range_m = b.buffer.min(axis=0)
+                # Scans before a UAV's first NavState could not protect it: the rays
+                # protected when learning ends are learnt as no return.
+                b.range_m = np.where(protect, np.inf, b.buffer.min(axis=0))
                 b.buffer = None
             return None
         # A turning turret sweeps each bin: compare with the nearest static surface of
