@@ -482,3 +482,32 @@ def test_a_uav_standing_on_the_ground_is_fixed_only_through_its_own_state():
             assert fixes == [] and det.stats.by_verdict.get("attached", 0) >= 5
         else:
             assert len(fixes) >= 5 and all(f.target == "uav1" for f in fixes)
+
+
+def test_an_unexplained_candidate_of_two_hits_is_sparse_not_a_fix():
+    """A coarse scanner (360 rays of 1°, level): two hits with a missed ray between at
+    6.5 m, in front of a wall, pass the size and chord tests (0.23 m apart + a missed ray at
+    either end ≥ 0.42 m), but of two hits only their distance is tested: `sparse`. The
+    same object hit by 4 rays is a fix."""
+    from swarm_relnav.laser import TurretMount
+
+    geom = ScanGeometry(theta1_rad=-np.pi + np.radians(1.0), dtheta_rad=np.radians(1.0),
+                        n_rays=360, range_min_m=0.15, range_max_m=12.0, scan_period_s=0.075)
+    pose = ObserverPose(np.zeros(3), np.eye(3))
+
+    def run(rays, **cfg):
+        det = LaserDetector(geom, DetectorConfig(centre="centroid", publish_unassociated=True,
+                                                 **cfg), TurretMount(C_ts=np.eye(3)), "ugv")
+        wall = np.full(360, 9.0)
+        verdicts = []
+        for k in range(26):
+            r = wall.copy()
+            if k >= 20:
+                r[rays] = 6.5
+            det.process(LaserScan(r, geom, t_s=0.075 * k), pose)
+            verdicts += [c.verdict for c in det.last_candidates]
+        return verdicts
+
+    assert run([100, 102]) == ["unconfirmed"] + ["sparse"] * 5
+    assert run([100, 102], unassociated_min_rays=2) == ["unconfirmed"] + ["fix"] * 5
+    assert run([100, 101, 102, 103]) == ["unconfirmed"] + ["fix"] * 5

@@ -269,3 +269,86 @@ def test_behind_chord_finds_a_leg_behind_a_leg_not_a_box_corner():
     assert behind_chord(legs, cos_sin, np.arange(40), 0.09) >= 5
     with pytest.raises(InputError, match=">= 2 rays"):
         behind_chord(legs, cos_sin, np.array([3]), 0.09)
+
+
+def test_a_wall_a_coarse_scanner_sees_only_now_and_then_stays_background_until_it_goes():
+    """A far wall at 9 m that an RPLidar's rays return from in half the scans (13 Hz,
+    σ 3 cm): its returns stay background for 30 s (each return at its range ends the streak
+    of dropouts, which would otherwise re-seed the ray with a dropout after absorb_s); once
+    the wall goes (no return at all for absorb_s), the ray is re-seeded to no return."""
+    rng = np.random.default_rng(3)
+    bg = BackgroundModel(n_rays=9, n_bins=1, learn_scans=20, margin_m=0.15, absorb_s=2.0)
+    k_sigma = np.full(9, 0.12)
+    dt = 1.0 / 13.0
+
+    def wall(share):
+        r = 9.0 + 0.03 * rng.standard_normal(9)
+        return np.where(rng.random(9) < share, r, np.nan)
+
+    k = 0
+    while bg.foreground(wall(0.9), 0.0, k_sigma, t_s=k * dt) is None:   # learnt: mostly seen
+        k += 1
+    for _ in range(400):                                                # 30 s of flicker
+        k += 1
+        assert not bg.foreground(wall(0.5), 0.0, k_sigma, t_s=k * dt).any()
+    for _ in range(30):                                                 # gone: 2.3 s
+        k += 1
+        bg.foreground(np.full(9, np.nan), 0.0, k_sigma, t_s=k * dt)
+    assert bg.foreground(np.full(9, 9.0), 0.0, k_sigma, t_s=(k + 1) * dt).all()
+
+
+def test_a_still_object_seen_in_only_some_scans_is_absorbed():
+    """A crate at 5 m in front of a 10 m wall, returning in 4 scans of every 9 (dropouts of
+    0.38 s, longer than the 0.25 s a streak survives other readings): a dropout is no news
+    of a still object, so it becomes background after absorb_s."""
+    bg = BackgroundModel(n_rays=5, n_bins=1, learn_scans=3, margin_m=0.15, absorb_s=2.0)
+    k_sigma = np.full(5, 0.12)
+    dt = 1.0 / 13.0
+    for k in range(3):
+        bg.foreground(np.full(5, 10.0), 0.0, k_sigma, t_s=k * dt)
+    fg_late = []
+    for k in range(3, 3 + 13 * 4):                                      # 4 s
+        seen = (k % 9) < 4
+        fg = bg.foreground(np.full(5, 5.0 if seen else np.nan), 0.0, k_sigma, t_s=k * dt)
+        if seen and k * dt > 3.0:
+            fg_late.append(fg.any())
+    assert fg_late and not any(fg_late)
+
+
+@pytest.mark.parametrize("phase", [0, 1, 2])
+def test_background_gone_farther_is_re_seeded_with_the_streak_s_latest_return(phase):
+    """A ray learnt nearer than its wall (8.88 m against 9.35 m, a neighbour's range through
+    the learning median) reads farther for absorb_s, with a dropout every third scan: it is
+    re-seeded with its latest return, not with a dropout, whatever scan the re-seed falls
+    on, so the wall's returns are not foreground afterwards."""
+    bg = BackgroundModel(n_rays=3, n_bins=1, learn_scans=3, margin_m=0.15, absorb_s=2.0)
+    k_sigma = np.full(3, 0.12)
+    dt = 1.0 / 13.0
+    for k in range(3):
+        bg.foreground(np.full(3, 8.88), 0.0, k_sigma, t_s=k * dt)
+    late = []
+    for k in range(3, 3 + 13 * 5):                                      # 5 s
+        seen = (k + phase) % 3 != 0
+        fg = bg.foreground(np.full(3, 9.35 if seen else np.nan), 0.0, k_sigma, t_s=k * dt)
+        if seen and k * dt > 2.5:
+            late.append(fg.any())
+    assert late and not any(late)
+
+
+def test_a_partly_seen_group_keeps_a_track_that_failed_alive():
+    """A walker fails a shape test, is seen only in pieces (too few rays) for longer than
+    N scans, then passes: the pass joins the track that failed, with its stamp."""
+    c = Confirmer(m=2, n=3, radius_m=1.0)
+    p = np.array([[7.3, 0.2, 0.0]])
+    c.update(0, np.empty((0, 3)), p, t_s=0.0)
+    failed = c.tracks[0]
+    for s in range(1, 6):
+        c.update(s, np.empty((0, 3)), None, t_s=0.13 * s, keep_p_n=p - [0.1 * s, 0.0, 0.0])
+    (track, _), = c.update(6, np.array([[6.5, 0.2, 0.0]]), t_s=0.8)
+    assert track is failed and track.unlike_t_s == 0.0
+    c2 = Confirmer(m=2, n=3, radius_m=1.0)
+    c2.update(0, np.empty((0, 3)), p, t_s=0.0)
+    for s in range(1, 6):
+        c2.update(s, np.empty((0, 3)), None, t_s=0.13 * s)
+    (track2, _), = c2.update(6, np.array([[6.5, 0.2, 0.0]]), t_s=0.8)
+    assert track2.unlike_t_s == -np.inf

@@ -243,14 +243,16 @@ def _drive(det, targets, rng, n=80, states_at=None):
 
 def test_a_moving_rover_makes_no_unassociated_fix_of_a_still_uav_sized_box():
     """The box passes every shape test; driving past it, the rover has no background
-    model, and only the track's age and the scene map keep it (and the room's furniture
-    and wall pieces) from being a fix."""
+    model, and only the scene map and the track's past (its age, or a shape failure as it
+    came into view, kept by its partial views) keep it (and the room's furniture and wall
+    pieces) from being a fix."""
     rng = np.random.default_rng(5)
     det = LaserDetector(GEOM, DetectorConfig(centre="centroid", publish_unassociated=True),
                         PLANE, src="ugv1")
     verdicts, fixes = _drive(det, [*ROOM, UAV_BOX], rng)
     assert fixes == []
-    assert verdicts.count("young") > 0 and verdicts.count("static") > 0
+    assert verdicts.count("young") + verdicts.count("unsteady") > 0
+    assert verdicts.count("static") > 0
     # without the two tests the same drive gives fixes of it: the tests do the work
     never_static = dict(moving_min_age_s=0.0, absorb_s=1e6, scene_parallax_m=1e6)
     bare = LaserDetector(GEOM, DetectorConfig(centre="centroid", publish_unassociated=True,

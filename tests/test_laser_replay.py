@@ -225,7 +225,7 @@ def test_real_bags_without_a_uav_give_candidates_and_no_fix(tmp_path, capsys, ba
         assert on.count("young") > 50 and on.count("static") > 100
         assert main(["replay", str(DATA / bag), "--publish-unassociated", "--pose", "still",
                      "--out", str(tmp_path / "still")]) == 0
-        assert len(_rows(tmp_path / "still" / "fixes.csv")) == 169
+        assert len(_rows(tmp_path / "still" / "fixes.csv")) == 109
         capsys.readouterr()
     assert main(["replay", str(DATA / bag), "--publish-unassociated", "--height", "0.3",
                  "--out", str(tmp_path / "ground")]) == 0
@@ -249,7 +249,7 @@ def test_a_person_walking_away_far_off_is_no_unassociated_fix_once_it_has_relaps
     assert "156 scans from" in capsys.readouterr().out
     assert _rows(tmp_path / "on" / "fixes.csv") == []
     on = [c["verdict"] for c in _rows(tmp_path / "on" / "candidates.csv")]
-    assert on.count("unsteady") >= 30 and on.count("chord") > 100
+    assert on.count("unsteady") >= 30 and on.count("chord") > 80
     assert main(["replay", bag, "--publish-unassociated", "--set", "relapse_memory_s=0",
                  "--out", str(tmp_path / "off")]) == 0
     fixes = _rows(tmp_path / "off" / "fixes.csv")

@@ -187,8 +187,8 @@ class _Scene:
     CELL_M = 0.05
     MAX_DOTS = 200_000
     SHOWN = {"fix": ("tab:red", "x"), "unassociated": ("tab:olive", "+"),
-             "unsteady": ("tab:purple", "."), "young": ("tab:orange", "."),
-             "static": ("tab:blue", ".")}
+             "sparse": ("tab:cyan", "."), "unsteady": ("tab:purple", "."),
+             "young": ("tab:orange", "."), "static": ("tab:blue", ".")}
 
     def __init__(self) -> None:
         self.cells: set[tuple[int, int]] = set()

@@ -22,12 +22,18 @@ fixed one behave alike:
 - a return within the margin of the stored range pulls it by ``alpha``;
 - a return in front of the background that stays within the margin of where
   it first appeared for ``absorb_s`` (readings that break the streak for no
-  longer than ``absorb_s / 8`` are tolerated: beam noise) becomes
-  background: a parked rover, a chair put down, a person standing still
-  stop being foreground;
+  longer than ``absorb_s / 8`` are tolerated: beam noise; a dropout, no return
+  at all, for up to ``absorb_s``: a coarse scanner's far surfaces return in
+  only some of its scans) becomes background: a parked rover, a chair put
+  down, a person standing still stop being foreground;
 - a cell that keeps reporting farther (or no return) for ``absorb_s`` is
-  re-seeded with the current value: background that leaves (a door opens, a
-  rover drives off) is forgotten in the same time;
+  re-seeded with the streak's latest return (no return if it had none):
+  background that leaves (a door opens, a rover drives off) is forgotten in
+  the same time. A return within the margin
+  of the stored range ends such a streak at once: a surface that has gone does
+  not return at its old range (but for a random reading), one that a coarse
+  scanner sees only now and then (a far wall returning in 20-90 % of the
+  scans) does, between its dropouts;
 - rays flagged ``protect`` (returns near a UAV's broadcast position) are never
   absorbed, not even while learning (they enter the learning buffer as no
   return, and the rays protected in a bin's last learning scan are learnt as
@@ -70,14 +76,16 @@ def _classify_and_follow(ranges_m: np.ndarray, bg_m: np.ndarray, left_m: np.ndar
                          right_m: np.ndarray, margin_m: float, sigma_margin_m: np.ndarray,
                          alpha: float, t_s: float, absorb_s: float, gap_s: float,
                          protect: np.ndarray, near_m: np.ndarray, near_t_s: np.ndarray,
-                         far_t_s: np.ndarray) -> np.ndarray:
+                         far_t_s: np.ndarray, far_m: np.ndarray) -> np.ndarray:
     """Foreground mask (R,) of a learned bin, and the bin's update (module docstring).
 
     ``bg_m`` (this bin's background) and the streaks are updated in place:
     ``near_m`` and ``near_t_s[:, 0:2]`` (where, since when and when last each
     ray saw a still object in front; NaN: none), ``far_t_s[:, 0:2]`` (since
-    when and when last it read farther). A streak survives readings that do
-    not continue it for up to ``gap_s``. ``left_m``/``right_m`` are the
+    when and when last it read farther) and ``far_m`` (the streak's latest return,
+    m; +inf: none yet). A streak survives readings that do
+    not continue it for up to ``gap_s``, but a return within the margin of the
+    background ends a far streak at once. ``left_m``/``right_m`` are the
     neighbouring bins' backgrounds. NaN ranges count as no return (+inf).
     ``protect`` rays are never absorbed.
     """
@@ -91,12 +99,16 @@ def _classify_and_follow(ranges_m: np.ndarray, bg_m: np.ndarray, left_m: np.ndar
         d = r - bg_m[i]                                   # NaN where both are inf
         if abs(d) <= margin:
             bg_m[i] += alpha * d
+            far_t_s[i, 0] = math.nan                      # the background is still there
         if d > margin:
             if math.isnan(far_t_s[i, 0]):
                 far_t_s[i, 0] = t_s
+                far_m[i] = math.inf
             far_t_s[i, 1] = t_s
+            if r < math.inf:
+                far_m[i] = r
             if t_s - far_t_s[i, 0] >= absorb_s:
-                bg_m[i] = r
+                bg_m[i] = far_m[i]                        # what the ray sees there now
                 far_t_s[i, 0] = math.nan
         elif t_s - far_t_s[i, 1] > gap_s:
             far_t_s[i, 0] = math.nan
@@ -111,14 +123,14 @@ def _classify_and_follow(ranges_m: np.ndarray, bg_m: np.ndarray, left_m: np.ndar
             near_m[i] = r                                 # none, or gone: a new streak
             near_t_s[i, 0] = t_s
             near_t_s[i, 1] = t_s
-        elif protect[i] or t_s - near_t_s[i, 1] > gap_s:
-            near_m[i] = math.nan
-            near_t_s[i, 0] = math.nan
+        elif protect[i] or t_s - near_t_s[i, 1] > (absorb_s if r == math.inf else gap_s):
+            near_m[i] = math.nan                          # a dropout says nothing of a
+            near_t_s[i, 0] = math.nan                     # still object for absorb_s
     return fg
 
 
 class _Bin:
-    __slots__ = ("buffer", "count", "range_m", "near_m", "near_t_s", "far_t_s")
+    __slots__ = ("buffer", "count", "range_m", "near_m", "near_t_s", "far_t_s", "far_m")
 
     def __init__(self, learn_scans: int, n_rays: int) -> None:
         self.buffer: np.ndarray | None = np.empty((learn_scans, n_rays))
@@ -127,6 +139,7 @@ class _Bin:
         self.near_m = np.full(n_rays, np.nan)
         self.near_t_s = np.full((n_rays, 2), np.nan)
         self.far_t_s = np.full((n_rays, 2), np.nan)
+        self.far_m = np.full(n_rays, np.inf)
 
 
 class BackgroundModel:
@@ -212,4 +225,4 @@ class BackgroundModel:
         return _classify_and_follow(ranges_m, b.range_m, refs[0], refs[1], self.margin_m,
                                     sigma_margin_m, self.alpha, float(t_s), self.absorb_s,
                                     _GAP_SHARE * self.absorb_s, protect, b.near_m, b.near_t_s,
-                                    b.far_t_s)
+                                    b.far_t_s, b.far_m)

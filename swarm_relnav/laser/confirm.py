@@ -63,11 +63,16 @@ class Confirmer:
 
     def update(self, scan_no: int, p_n: np.ndarray, unlike_p_n: np.ndarray | None = None,
                t_s: float = math.nan,
-               relapse: Sequence[bool] | None = None) -> list[tuple[Track, bool]]:
+               relapse: Sequence[bool] | None = None,
+               keep_p_n: np.ndarray | None = None) -> list[tuple[Track, bool]]:
         """Attach the candidates ``p_n`` (K, 3) of scan ``scan_no``, then its unlike groups
         ``unlike_p_n`` (U, 3) at time ``t_s`` (s; needed with unlike groups, and for
         `Track.first_t_s`); ``relapse`` (U,) says which of them stamp `Track.relapse_t_s`
-        on a track seen before (default: all).
+        on a track seen before (default: all). ``keep_p_n`` (G, 3): groups seen only in
+        part (too few rays, attached to something, below the least height); each keeps
+        alive the tracks with an unlike stamp within ``radius_m`` of it that nothing else
+        met in this scan, unmoved and unstamped, so a person seen in pieces between two
+        of its shape failures stays the track that failed.
 
         Returns, per candidate, its track and whether the track is confirmed.
         """
@@ -94,6 +99,12 @@ class Confirmer:
                 elif track.seen and (relapse is None or relapse[k]):
                     track.relapse_t_s = t_s
                 track.unlike_t_s = t_s
+        if keep_p_n is not None and len(keep_p_n):
+            pts = np.asarray(keep_p_n, dtype=float)
+            for track in self.tracks:
+                if (track.last_scan != scan_no and math.isfinite(track.unlike_t_s)
+                        and np.min(np.linalg.norm(pts - track.p_n, axis=1)) <= self.radius_m):
+                    track.last_scan = scan_no
         result = []
         for track in out:
             del track.seen[:-self.n]

@@ -72,7 +72,7 @@ from .targets import UAV_SIZE_M, Cuboid
 __all__ = ["VERDICTS", "Candidate", "DetectorConfig", "DetectorStats", "LaserDetector"]
 
 VERDICTS = ("rays", "extent", "hollow", "chord", "concave", "attached", "height",
-            "unconfirmed", "unassociated", "unsteady", "young", "static", "fix")
+            "unconfirmed", "unassociated", "sparse", "unsteady", "young", "static", "fix")
 """What became of a candidate: the test that rejected it (in pipeline order) or ``fix``."""
 
 _QUAT_TOL = 1e-6
@@ -89,6 +89,9 @@ _UNLIKE = frozenset((GROUP_TOO_LONG, LIKE_HOLLOW, LIKE_CHORD, LIKE_CONCAVE))
 #: noise, so a UAV's cut fails it only while partial, entering or leaving the plane; the
 #: concave and solid tests can fail on a UAV's cut by a few noisy or random readings.
 _RELAPSE = frozenset((LIKE_CHORD,))
+#: Groups seen only in part: they keep a track that failed a shape test alive
+#: (`Confirmer.update`'s ``keep_p_n``) without stamping it.
+_PARTIAL = frozenset((GROUP_TOO_FEW_RAYS, LIKE_ATTACHED, LIKE_HEIGHT))
 _VERDICT_OF = {GROUP_TOO_FEW_RAYS: "rays", GROUP_TOO_LONG: "extent", LIKE_HOLLOW: "hollow",
                LIKE_CHORD: "chord", LIKE_CONCAVE: "concave", LIKE_ATTACHED: "attached",
                LIKE_HEIGHT: "height"}
@@ -136,6 +139,11 @@ class DetectorConfig:
         return from behind it (random readings); a longer run makes it hollow.
     min_height_m : least height (m) above the known ground of a UAV's hits.
     publish_unassociated : fix (as ``unknown``) detections no UAV explains.
+    unassociated_min_rays : with ``publish_unassociated``, a confirmed candidate no UAV
+        explains with fewer returns than this is ``sparse``, not a fix: of two hits the
+        likeness tests judge only their distance (no hit between the ends for the concave
+        and solid tests). A UAV's whole cut gives at least 3 rays within 12 m at 1° steps
+        and within 30 m at 0.25°; a coarse scanner's flickering wall or a leg pair, 2.
     moving_min_age_s : with ``publish_unassociated``, on a moving UGV (the background model
         is then reset), a confirmed track no UAV explains is ``young``, not a fix, until it
         is this old (s): every surface that comes into view is new, and the scene map below
@@ -192,6 +200,7 @@ class DetectorConfig:
     see_through_max_rays: int = 3
     min_height_m: float = 0.5
     publish_unassociated: bool = False
+    unassociated_min_rays: int = 3
     moving_min_age_s: float = 1.0
     scene_voxel_m: float = 0.1
     scene_parallax_m: float = 0.3
@@ -223,6 +232,8 @@ class DetectorConfig:
             raise InputError("DetectorConfig.scene_voxel_m, scene_parallax_m, scene_gap_s "
                              "and scene_forget_s must be > 0, scene_min_hits >= 1, "
                              "static_min_share in (0, 1]")
+        if self.unassociated_min_rays < 1:
+            raise InputError("DetectorConfig.unassociated_min_rays must be >= 1")
         if len(self.uav_size_m) != 3 or min(self.uav_size_m) <= 0.0:
             raise InputError("DetectorConfig.uav_size_m must be 3 positive lengths")
 
@@ -586,14 +597,17 @@ class LaserDetector:
         if idx.size < max(cfg.min_rays_floor, 1):
             self._confirmer.update(self._scan_no, np.empty((0, 3)))
             return []
-        cands, unlike_s, relapse = self._candidates(scan, idx, sigma_r, C_ns, p_s_n, gates)
+        cands, unlike_s, relapse, partial_s = self._candidates(scan, idx, sigma_r, C_ns, p_s_n,
+                                                               gates)
         cand_p_n = np.array([p_s_n + C_ns @ c.x_s for _, c, _ in cands]).reshape(-1, 3)
         memory = cfg.shape_memory_s > 0.0 or cfg.relapse_memory_s > 0.0
         unlike_p_n = p_s_n + unlike_s @ C_ns.T if len(unlike_s) and memory else None
+        keep_p_n = p_s_n + partial_s @ C_ns.T if len(partial_s) and memory else None
         confirmed = []
         for (rays, cen, k), (track, ok) in zip(
                 cands, self._confirmer.update(self._scan_no, cand_p_n, unlike_p_n,
-                                              float(scan.t_s), relapse), strict=True):
+                                              float(scan.t_s), relapse, keep_p_n),
+                strict=True):
             if ok:
                 confirmed.append((rays, cen, track, k))
             else:
@@ -615,11 +629,13 @@ class LaserDetector:
 
     def _candidates(self, scan: LaserScan, idx: np.ndarray, sigma_r: np.ndarray,
                     C_ns: np.ndarray, p_s_n: np.ndarray,
-                    gates: tuple[np.ndarray, ...] | None) -> tuple[list, np.ndarray, list[bool]]:
+                    gates: tuple[np.ndarray, ...] | None
+                    ) -> tuple[list, np.ndarray, list[bool], np.ndarray]:
         """Groups of the returns ``idx`` that pass the size and likeness tests, with their
         centroid centres and their index in ``last_candidates``; the mean-range points
         (U, 3) in frame s of the groups that failed a shape test (`_UNLIKE`), and per such
-        group whether its failure can be a relapse (`_RELAPSE`).
+        group whether its failure can be a relapse (`_RELAPSE`); the same points of the
+        groups seen only in part (`_PARTIAL`).
 
         Lone returns, segmentation, joining of split pieces, the size tests and the
         likeness tests (step 6): `swarm_relnav.laser.segment.classify_groups`.
@@ -635,7 +651,7 @@ class LaserDetector:
             cfg.see_through_max_rays, cfg.background_margin_m,
             math.nan if cfg.ground_d_m is None else cfg.ground_d_m, cfg.min_height_m)
         self.stats.segments += n_segments
-        out, unlike, relapse = [], [], []
+        out, unlike, relapse, partial = [], [], [], []
         for a, b, code, (mean_r, bearing, size) in zip(g_start.tolist(), g_stop.tolist(),
                                                        verdicts.tolist(), stats.tolist(),
                                                        strict=True):
@@ -651,11 +667,14 @@ class LaserDetector:
                 if code in _UNLIKE:
                     unlike.append((mean_r * math.cos(bearing), mean_r * math.sin(bearing), 0.0))
                     relapse.append(code in _RELAPSE)
+                elif code in _PARTIAL:
+                    partial.append((mean_r * math.cos(bearing), mean_r * math.sin(bearing), 0.0))
                 continue
             cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
             out.append((rays, cen, k))
-        return out, (np.array(unlike) if unlike else _NO_POINTS), relapse
+        return (out, (np.array(unlike) if unlike else _NO_POINTS), relapse,
+                np.array(partial) if partial else _NO_POINTS)
 
     def _fixes(self, scan: LaserScan, pose: ObserverPose, C_ns: np.ndarray, p_s_n: np.ndarray,
                confirmed: list, states: list[NavState], r: np.ndarray,
@@ -676,6 +695,9 @@ class LaserDetector:
             if j < 0 and j != AMBIGUOUS:
                 if not cfg.publish_unassociated:
                     self._set_verdict(k, "unassociated")
+                    continue
+                if rays.size < cfg.unassociated_min_rays:
+                    self._set_verdict(k, "sparse")
                     continue
                 if (float(scan.t_s) - track.unlike_t_s < cfg.shape_memory_s
                         or float(scan.t_s) - track.relapse_t_s < cfg.relapse_memory_s):
