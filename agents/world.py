@@ -156,6 +156,7 @@ class World:
         self._grid = np.empty((0, 401, 3))
         self._fast_t: float | None = None
         self._fast_p: dict[str, np.ndarray] = {}
+        self._fast_p_t: float | None = None
         self._fast_rows = np.empty((0, 3))
         self.uav_ids = list(self.uav_traj)
         self.clutter = [Cuboid(np.array(b.centre_n_m), rot_z(b.yaw_rad), np.array(b.size_m))
@@ -256,7 +257,9 @@ class World:
         accelerations flown here. For cheap visibility tests, not for ray casting.
         The mapping and its arrays are shared by every caller at ``t``: read only.
         """
-        self.uav_p_n_fast_rows(t)
+        p = self.uav_p_n_fast_rows(t)
+        if self._fast_p_t != t:
+            self._fast_p_t, self._fast_p = t, dict(zip(self.uav_traj, p, strict=True))
         return self._fast_p
 
     def uav_p_n_fast_rows(self, t: float) -> np.ndarray:
@@ -275,7 +278,6 @@ class World:
         g0 = self._grid[:, i]
         p = g0 + f * (self._grid[:, i + 1] - g0)
         self._fast_t, self._fast_rows = t, p
-        self._fast_p = dict(zip(self.uav_traj, p, strict=True))
         return p
 
     def uav_p_n(self, t: float) -> dict[str, np.ndarray]:

@@ -297,22 +297,30 @@ def test_a_wall_a_coarse_scanner_sees_only_now_and_then_stays_background_until_i
     assert bg.foreground(np.full(9, 9.0), 0.0, k_sigma, t_s=(k + 1) * dt).all()
 
 
+def _foreground_after(learnt_m, return_m, seen, duration_s, after_s, n_rays=5):
+    """A ray learnt at ``learnt_m`` over 3 scans at 13 Hz, then reading ``return_m`` in the
+    scans ``seen(k)`` says and nothing in the others, for ``duration_s``: whether each
+    return after ``after_s`` was foreground."""
+    bg = BackgroundModel(n_rays=n_rays, n_bins=1, learn_scans=3, margin_m=0.15, absorb_s=2.0)
+    k_sigma = np.full(n_rays, 0.12)
+    dt = 1.0 / 13.0
+    for k in range(3):
+        bg.foreground(np.full(n_rays, learnt_m), 0.0, k_sigma, t_s=k * dt)
+    late = []
+    for k in range(3, 3 + round(13 * duration_s)):
+        fg = bg.foreground(np.full(n_rays, return_m if seen(k) else np.nan), 0.0, k_sigma,
+                           t_s=k * dt)
+        if seen(k) and k * dt > after_s:
+            late.append(bool(fg.any()))
+    return late
+
+
 def test_a_still_object_seen_in_only_some_scans_is_absorbed():
     """A crate at 5 m in front of a 10 m wall, returning in 4 scans of every 9 (dropouts of
     0.38 s, longer than the 0.25 s a streak survives other readings): a dropout is no news
     of a still object, so it becomes background after absorb_s."""
-    bg = BackgroundModel(n_rays=5, n_bins=1, learn_scans=3, margin_m=0.15, absorb_s=2.0)
-    k_sigma = np.full(5, 0.12)
-    dt = 1.0 / 13.0
-    for k in range(3):
-        bg.foreground(np.full(5, 10.0), 0.0, k_sigma, t_s=k * dt)
-    fg_late = []
-    for k in range(3, 3 + 13 * 4):                                      # 4 s
-        seen = (k % 9) < 4
-        fg = bg.foreground(np.full(5, 5.0 if seen else np.nan), 0.0, k_sigma, t_s=k * dt)
-        if seen and k * dt > 3.0:
-            fg_late.append(fg.any())
-    assert fg_late and not any(fg_late)
+    late = _foreground_after(10.0, 5.0, lambda k: k % 9 < 4, duration_s=4.0, after_s=3.0)
+    assert late and not any(late)
 
 
 @pytest.mark.parametrize("phase", [0, 1, 2])
@@ -321,17 +329,8 @@ def test_background_gone_farther_is_re_seeded_with_the_streak_s_latest_return(ph
     the learning median) reads farther for absorb_s, with a dropout every third scan: it is
     re-seeded with its latest return, not with a dropout, whatever scan the re-seed falls
     on, so the wall's returns are not foreground afterwards."""
-    bg = BackgroundModel(n_rays=3, n_bins=1, learn_scans=3, margin_m=0.15, absorb_s=2.0)
-    k_sigma = np.full(3, 0.12)
-    dt = 1.0 / 13.0
-    for k in range(3):
-        bg.foreground(np.full(3, 8.88), 0.0, k_sigma, t_s=k * dt)
-    late = []
-    for k in range(3, 3 + 13 * 5):                                      # 5 s
-        seen = (k + phase) % 3 != 0
-        fg = bg.foreground(np.full(3, 9.35 if seen else np.nan), 0.0, k_sigma, t_s=k * dt)
-        if seen and k * dt > 2.5:
-            late.append(fg.any())
+    late = _foreground_after(8.88, 9.35, lambda k: (k + phase) % 3 != 0, duration_s=5.0,
+                             after_s=2.5, n_rays=3)
     assert late and not any(late)
 
 

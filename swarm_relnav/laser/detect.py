@@ -664,11 +664,12 @@ class LaserDetector:
                 self.stats.candidates += 1
             if code != LIKE_OK:
                 self._set_verdict(k, _VERDICT_OF[code])
+                at_s = (mean_r * math.cos(bearing), mean_r * math.sin(bearing), 0.0)
                 if code in _UNLIKE:
-                    unlike.append((mean_r * math.cos(bearing), mean_r * math.sin(bearing), 0.0))
+                    unlike.append(at_s)
                     relapse.append(code in _RELAPSE)
                 elif code in _PARTIAL:
-                    partial.append((mean_r * math.cos(bearing), mean_r * math.sin(bearing), 0.0))
+                    partial.append(at_s)
                 continue
             cen = centroid_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                   self._sigma_theta, cfg.centroid_spread_m, self._across_m)
