@@ -184,7 +184,12 @@ def test_odometry_fields_frames_covariance_and_rate():
         S = np.array([[0, -e.v_n[2], e.v_n[1]], [e.v_n[2], 0, -e.v_n[0]],
                       [-e.v_n[1], e.v_n[0], 0]])
         C_bn = C_nb_at(t).T
-        close32(vel[:3, :3], C_bn @ (P_VEL + S @ P_ATT @ S.T) @ C_bn.T, 1e-2)
+        # The reference is rotated at the message's whole-microsecond stamp, the bridge's at
+        # the estimate's exact time: at 0.2 rad/s of yaw that half microsecond turns the
+        # matrix by 1e-7 rad, an absolute error that scales with its largest element (0.24),
+        # as does float32 rounding. The off-diagonal terms (5e-4) are held to that scale.
+        vel_ref = C_bn @ (P_VEL + S @ P_ATT @ S.T) @ C_bn.T
+        close32(vel[:3, :3], vel_ref, np.abs(vel_ref).max())
         close32(vel[3:, 3:], P_W, 1e-6)
         assert m["reset_counter"] == (300 + int(t)) % 256
         assert m["estimator_type"] == 3 and m["quality"] == 90
