@@ -120,3 +120,43 @@ def test_model_fit_is_exact_where_rays_graze_a_face():
     # Where a face is seen end to end the fit is exact; where one face alone is seen,
     # its direction keeps the start and the error is of the order of the ray spacing.
     assert np.median(err) < 1e-3 and np.percentile(err, 75) < 0.02
+
+
+def test_uav_on_the_ground_is_fitted_and_its_covariance_holds_the_error():
+    """A UAV standing on the ground 2-4 m from a scanner 0.7 m up: the ground band takes
+    its lower 20 cm, leaving a few rays on its near face's top and its top face. The
+    first Gauss-Newton start then sits where those rays are cast at the wrong face (the
+    fit stopped 0.2 m off, its covariance claiming 4 cm); the fit starts again from the
+    cheapest point around it. The in-plane error is then within a few centimetres and
+    its covariance, from the fit's information, holds it: the mean 2-dof NEES of the
+    fixes is about or below its expected 2, not 20-100."""
+    det_cfg = DetectorConfig(ground_d_m=0.0, centre="model", model_spread_m=0.01)
+    pose = ObserverPose(np.array([0.0, 0.0, -0.7]), np.eye(3), 0.0, cov_pos_n=[1e-12] * 3,
+                        cov_att_n=[1e-14] * 3, sigma_phi_rad=1e-7)
+    half_d = Cuboid(np.zeros(3), np.eye(3)).half_m[2]
+    C_ns, p_s_n = pose.scanner_pose(LaserDetector(GEOM, det_cfg).mount)
+    A = C_ns[:, :2]                                   # the plane's in-plane axes in n
+    errs, nees = [], []
+    for dist in (2.0, 3.0, 4.0):
+        for yaw in (0.0, 0.5, 1.0, 1.5):
+            det = LaserDetector(GEOM, det_cfg)
+            p = np.array([dist, 0.0, -half_d])
+            boxes = [Cuboid(p, euler_to_dcm(0.0, 0.0, yaw))]
+            rng = np.random.default_rng(5)
+            for k in range(40):
+                t = k * GEOM.scan_period_s
+                scan = simulate_sweep(GEOM, t, lambda tt: (C_ns, p_s_n),
+                                      lambda tt, b=boxes: b, ground_d_m=0.0, beam=BeamModel(),
+                                      rng=rng)
+                state = NavState("uav1", k, t, "uav", p, np.zeros(3),
+                                 euler_to_quat(0.0, 0.0, yaw), np.full(3, 0.05), "laser")
+                for fix in det.process(scan, pose, [state]):
+                    e = A.T @ (fix.p_n - p)
+                    errs.append(np.linalg.norm(e))
+                    nees.append(e @ np.linalg.solve(A.T @ fix.cov_n @ A, e))
+    errs, nees = np.array(errs), np.array(nees)
+    print(f"on the ground: {errs.size} fixes, error median {np.median(errs):.3f} m, "
+          f"max {errs.max():.3f} m, NEES mean {nees.mean():.2f}")
+    assert errs.size >= 100
+    assert np.median(errs) < 0.02 and errs.max() < 0.08
+    assert nees.mean() < 3.0

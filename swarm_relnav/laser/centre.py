@@ -14,9 +14,12 @@ UAV's broadcast position, clipped into the box's reach. The out-of-plane
 component of the fix is not observable from one plane: both methods report
 the centre in the plane (z_s = 0) with a spread across it.
 
-Both return the centre in s and its covariance from per-ray range noise σ_r
-(radial), ray-angle quantisation σ_θ = θ_δ/√12 (tangential) and a centre
-spread (the estimator's own scatter, configured).
+``centroid`` returns its covariance from per-ray range noise σ_r (radial),
+ray-angle quantisation σ_θ = θ_δ/√12 (tangential) and a centre spread (the
+estimator's own scatter, configured). ``model`` returns the fit's own: the
+inverse of its information ``Jᵀ W J`` (with the start's spread as a prior on a
+direction the rays do not pin), one ray spacing ``r̄ σ_θ`` and the configured
+spread, which stands for the airframe's difference from the cuboid.
 """
 
 from __future__ import annotations
@@ -31,7 +34,11 @@ from swarm_relnav.jit import kernel
 
 from .crosssection import box_cut
 
-__all__ = ["CentreEstimate", "centroid_centre", "model_centre", "support_half_m"]
+__all__ = ["CentreEstimate", "RETRY_CHI2", "centroid_centre", "model_centre", "support_half_m"]
+
+#: Cost per ray (squared range residual over its variance) above which the model fit is
+#: started again from other points (`_fit_cut`): about three σ on every ray.
+RETRY_CHI2 = 9.0
 
 
 @dataclass(frozen=True)
@@ -77,8 +84,120 @@ def _mean_point(ranges_m: np.ndarray, theta_rad: np.ndarray) -> tuple[float, flo
 
 
 @kernel
+def _normal_equations(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray,
+                      sigma_r_m: np.ndarray, poly: np.ndarray, tx: float,
+                      ty: float) -> tuple[int, float, float, float, float, float, float]:
+    """The rays cast at ``poly`` shifted by ``(tx, ty)``: ``(m, cost, a11, a12, a22, g1, g2)``.
+
+    ``m`` rays meet the polygon; ``cost`` is ``Σ (r_i − r̂_i)² / σ_i²`` over them plus
+    one ``(r_i / σ_i)²`` for each ray that misses it (a hit where the placed polygon
+    is not); ``A = Jᵀ W J`` and ``g = Jᵀ W (r − r̂)`` of the rays that meet it.
+    """
+    n_vert = poly.shape[0]
+    a11 = a12 = a22 = g1 = g2 = cost = 0.0
+    m = 0
+    for i in range(ranges_m.size):
+        best = math.inf
+        jx = jy = 0.0
+        for k in range(n_vert):
+            ax, ay = poly[k, 0] + tx, poly[k, 1] + ty
+            nxt = (k + 1) % n_vert
+            ex, ey = poly[nxt, 0] - poly[k, 0], poly[nxt, 1] - poly[k, 1]
+            den = u0[i] * ey - u1[i] * ex
+            if den == 0.0:
+                continue                                # ray parallel to the edge
+            r_hat = (ax * ey - ay * ex) / den
+            s_par = (ax * u1[i] - ay * u0[i]) / den
+            if -1e-9 <= s_par <= 1.0 + 1e-9 and 0.0 < r_hat < best:
+                best = r_hat
+                jx, jy = ey / den, -ex / den
+        w = 1.0 / (sigma_r_m[i] * sigma_r_m[i])
+        if best < math.inf:
+            m += 1
+            res = ranges_m[i] - best
+            cost += w * res * res
+            a11 += w * jx * jx
+            a12 += w * jx * jy
+            a22 += w * jy * jy
+            g1 += w * jx * res
+            g2 += w * jy * res
+        else:
+            cost += w * ranges_m[i] * ranges_m[i]
+    return m, cost, a11, a12, a22, g1, g2
+
+
+@kernel
+def _missed(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray, poly: np.ndarray, tx: float,
+            ty: float) -> bool:
+    """True when some ray does not meet ``poly`` shifted by ``(tx, ty)``."""
+    n_vert = poly.shape[0]
+    for i in range(ranges_m.size):
+        hit = False
+        for k in range(n_vert):
+            ax, ay = poly[k, 0] + tx, poly[k, 1] + ty
+            nxt = (k + 1) % n_vert
+            ex, ey = poly[nxt, 0] - poly[k, 0], poly[nxt, 1] - poly[k, 1]
+            den = u0[i] * ey - u1[i] * ex
+            if den == 0.0:
+                continue
+            s_par = (ax * u1[i] - ay * u0[i]) / den
+            if -1e-9 <= s_par <= 1.0 + 1e-9 and (ax * ey - ay * ex) / den > 0.0:
+                hit = True
+                break
+        if not hit:
+            return True
+    return False
+
+
+@kernel
+def _gauss_newton(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray,
+                  sigma_r_m: np.ndarray, poly: np.ndarray, rounds: int, tx: float,
+                  ty: float) -> tuple[bool, float, float, float, float, float, float]:
+    """Gauss-Newton from ``(tx, ty)``: ``(ok, tx, ty, cost, a11, a12, a22)`` at the end."""
+    for _ in range(rounds):
+        m, cost, a11, a12, a22, g1, g2 = _normal_equations(ranges_m, u0, u1, sigma_r_m,
+                                                           poly, tx, ty)
+        if m == 0:
+            return False, tx, ty, math.inf, 0.0, 0.0, 0.0
+        # Solve the 2x2 normal equations in their eigenbasis; a direction whose
+        # eigenvalue is under 1e-9 of the largest is not pinned and does not move.
+        half_tr, half_diff = 0.5 * (a11 + a22), 0.5 * (a11 - a22)
+        root = math.hypot(half_diff, a12)
+        lam1, lam2 = half_tr + root, half_tr - root
+        if lam1 <= 0.0:
+            return False, tx, ty, math.inf, 0.0, 0.0, 0.0
+        ang = 0.5 * math.atan2(2.0 * a12, a11 - a22)
+        c, s = math.cos(ang), math.sin(ang)
+        q1 = c * g1 + s * g2
+        q2 = -s * g1 + c * g2
+        d1 = q1 / lam1
+        d2 = q2 / lam2 if lam2 > 1e-9 * lam1 else 0.0
+        dx, dy = c * d1 - s * d2, s * d1 + c * d2
+        # Backtracking: a step that raises the cost (the rays cast at other faces there)
+        # is halved until it lowers it, six times at most (Nocedal and Wright §3.1).
+        for _half in range(6):
+            if _normal_equations(ranges_m, u0, u1, sigma_r_m, poly, tx + dx,
+                                 ty + dy)[1] <= cost:
+                break
+            dx *= 0.5
+            dy *= 0.5
+        else:
+            break
+        tx += dx
+        ty += dy
+        if dx * dx + dy * dy < 1e-12:                       # settled to 1 µm
+            break
+    m, cost, a11, a12, a22, _g1, _g2 = _normal_equations(ranges_m, u0, u1, sigma_r_m, poly,
+                                                         tx, ty)
+    if m == 0:
+        return False, tx, ty, math.inf, 0.0, 0.0, 0.0
+    return True, tx, ty, cost, a11, a12, a22
+
+
+@kernel
 def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
-             poly: np.ndarray, rounds: int) -> tuple[bool, float, float]:
+             poly: np.ndarray, rounds: int,
+             retry_chi2: float) -> tuple[bool, float, float, float, float, float]:
     """Place the cut polygon ``poly`` (V, 2) so the rays hit it where they hit the UAV.
 
     Ray i (direction ``u_i``) meets edge k (from vertex ``a_k`` along ``e_k``) of
@@ -91,8 +210,16 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
     predicted range by ``1 / sin`` of its incidence angle per metre of ``t``, so
     grazing rays pin the face's offset strongly and the face's direction not at all.
     A direction no ray pins (one face seen, its edges not) keeps the start, the
-    hits' mean pushed back by half the polygon's mean radius. Returns
-    ``(ok, t_x, t_y)``; not ok when no ray meets the polygon.
+    hits' mean pushed back by half the polygon's mean radius.
+
+    Which face a ray meets depends on ``t``, so the cost has stationary points where
+    rays are cast at the wrong face (a few rays on a face's edge and the rest on
+    the face next to it, the balance of their residuals zero). A fit that ends with
+    every ray on the polygon and a cost above ``retry_chi2`` per ray is started again
+    from the cheapest point of a grid around the first start, and the lower cost of
+    the two fits wins.
+    Returns ``(ok, t_x, t_y, a11, a12, a22)`` with ``Jᵀ W J`` at the end (the fit's
+    information, m⁻²); not ok when no ray meets the polygon.
     """
     n, n_vert = ranges_m.size, poly.shape[0]
     u0, u1 = np.cos(theta_rad), np.sin(theta_rad)
@@ -102,55 +229,30 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
         radius += math.hypot(poly[k, 0], poly[k, 1])
     radius /= n_vert
     grow = 1.0 + 0.5 * radius / math.hypot(mx, my)
-    tx, ty = mx * grow, my * grow
-    for _ in range(rounds):
-        a11 = a12 = a22 = g1 = g2 = 0.0
-        m = 0
-        for i in range(n):
-            best = math.inf
-            jx = jy = 0.0
-            for k in range(n_vert):
-                ax, ay = poly[k, 0] + tx, poly[k, 1] + ty
-                nxt = (k + 1) % n_vert
-                ex, ey = poly[nxt, 0] - poly[k, 0], poly[nxt, 1] - poly[k, 1]
-                den = u0[i] * ey - u1[i] * ex
-                if den == 0.0:
-                    continue                                # ray parallel to the edge
-                r_hat = (ax * ey - ay * ex) / den
-                s_par = (ax * u1[i] - ay * u0[i]) / den
-                if -1e-9 <= s_par <= 1.0 + 1e-9 and 0.0 < r_hat < best:
-                    best = r_hat
-                    jx, jy = ey / den, -ex / den
-            if best < math.inf:
-                m += 1
-                w = 1.0 / (sigma_r_m[i] * sigma_r_m[i])
-                res = ranges_m[i] - best
-                a11 += w * jx * jx
-                a12 += w * jx * jy
-                a22 += w * jy * jy
-                g1 += w * jx * res
-                g2 += w * jy * res
-        if m == 0:
-            return False, tx, ty
-        # Solve the 2x2 normal equations in their eigenbasis; a direction whose
-        # eigenvalue is under 1e-9 of the largest is not pinned and does not move.
-        half_tr, half_diff = 0.5 * (a11 + a22), 0.5 * (a11 - a22)
-        root = math.hypot(half_diff, a12)
-        lam1, lam2 = half_tr + root, half_tr - root
-        if lam1 <= 0.0:
-            return False, tx, ty
-        ang = 0.5 * math.atan2(2.0 * a12, a11 - a22)
-        c, s = math.cos(ang), math.sin(ang)
-        q1 = c * g1 + s * g2
-        q2 = -s * g1 + c * g2
-        d1 = q1 / lam1
-        d2 = q2 / lam2 if lam2 > 1e-9 * lam1 else 0.0
-        dx, dy = c * d1 - s * d2, s * d1 + c * d2
-        tx += dx
-        ty += dy
-        if dx * dx + dy * dy < 1e-12:                       # settled to 1 µm
-            break
-    return True, tx, ty
+    sx, sy = mx * grow, my * grow
+    ok, tx, ty, cost, a11, a12, a22 = _gauss_newton(ranges_m, u0, u1, sigma_r_m, poly,
+                                                    rounds, sx, sy)
+    if ok and cost <= retry_chi2 * n:
+        return True, tx, ty, a11, a12, a22
+    if ok and _missed(ranges_m, u0, u1, poly, tx, ty):
+        # Some rays pass by the polygon's edge: a fit off by about a ray spacing at a
+        # grazing corner, not one cast at the wrong face.
+        return True, tx, ty, a11, a12, a22
+    # A 13 x 13 grid of shifts, a sixth of the mean radius apart, within a radius of the
+    # start: the cheapest point starts the fit again.
+    best, bx, by = math.inf, sx, sy
+    step = radius / 6.0
+    for gx in range(-6, 7):
+        for gy in range(-6, 7):
+            px, py = sx + gx * step, sy + gy * step
+            c = _normal_equations(ranges_m, u0, u1, sigma_r_m, poly, px, py)[1]
+            if c < best:
+                best, bx, by = c, px, py
+    ok2, tx2, ty2, cost2, b11, b12, b22 = _gauss_newton(ranges_m, u0, u1, sigma_r_m, poly,
+                                                        rounds, bx, by)
+    if ok2 and cost2 < cost:
+        ok, tx, ty, a11, a12, a22 = ok2, tx2, ty2, b11, b12, b22
+    return ok, tx, ty, a11, a12, a22
 
 
 def _embed(t: tuple[float, float], cov2: tuple[float, float, float], n: int, spread_m: float,
@@ -215,7 +317,9 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
         Half edge lengths of the UAV cuboid (m).
     d_m : float
         Prior offset of the UAV centre along z_s (m); clipped to 90 % of the reach.
-    spread_m, across_m : float
+    spread_m : float
+        In-plane σ of the airframe's difference from the cuboid (added to the fit's own).
+    across_m : float
         As in `centroid_centre`.
     rounds : int
         Gauss-Newton rounds at most (a round whose step is under 1 µm is the last).
@@ -226,8 +330,20 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
     poly = box_cut(C_sb, half_m, d)
     if poly is None:
         return None
-    ok, tx, ty = _fit_cut(ranges_m, theta_rad, sigma_r_m, poly, rounds)
+    ok, tx, ty, a11, a12, a22 = _fit_cut(ranges_m, theta_rad, sigma_r_m, poly, rounds,
+                                         RETRY_CHI2)
     if not ok:
         return None
-    return _embed((tx, ty), _point_cov(ranges_m, theta_rad, sigma_r_m, sigma_theta_rad),
-                  ranges_m.size, spread_m, across_m, "model")
+    # Covariance of t: the fit's information Jᵀ W J, with the start's spread (half the
+    # polygon's mean radius) as a prior on a direction the rays do not pin (Gauss-Newton's
+    # covariance, Nocedal and Wright §10.3; the prior as in the information filter,
+    # Simon 2006, §6.2); the ray spacing r̄ σ_θ, which places an edge only to a ray, and
+    # the method's own spread on top.
+    prior = 1.0 / (0.5 * float(np.mean(np.hypot(poly[:, 0], poly[:, 1])))) ** 2
+    info = np.array([[a11 + prior, a12], [a12, a22 + prior]])
+    floor = spread_m**2 + (float(np.mean(ranges_m)) * sigma_theta_rad) ** 2
+    cov2 = np.linalg.inv(info) + floor * np.eye(2)
+    cov = np.zeros((3, 3))
+    cov[:2, :2] = 0.5 * (cov2 + cov2.T)
+    cov[2, 2] = across_m**2
+    return CentreEstimate(np.array([tx, ty, 0.0]), cov, "model")

@@ -123,7 +123,8 @@ class DetectorConfig:
         last (leaving it); a walking leg pair passes and fails by turns, and far off passes
         for a few seconds in a row (docs/laser.md). 0 turns the test off.
     centre : "model" or "centroid".
-    centroid_spread_m, model_spread_m : in-plane centre-estimate σ of each method.
+    centroid_spread_m, model_spread_m : in-plane centre-estimate σ of each method (for
+        ``model``, added to the fit's own covariance: the airframe's difference from the cuboid).
     gate_chi2, ambiguity_chi2 : association gate and ambiguity margin on d².
     state_min_std_m : floor on each UAV's broadcast position σ in the association (a
         UAV's own covariance may be optimistic; an unmatched fix goes out as "unknown").
@@ -720,7 +721,7 @@ class LaserDetector:
                 d_m = float(C_ns[:, 2] @ (uav_p[j] - p_s_n))
                 across = support_half_m(C_sb, self._half) / math.sqrt(3.0)
                 est = model_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
-                                   geom.dtheta_rad, C_sb, self._half, d_m, cfg.model_spread_m,
+                                   self._sigma_theta, C_sb, self._half, d_m, cfg.model_spread_m,
                                    across)
                 if est is not None:
                     cen = est
