@@ -51,6 +51,13 @@ __all__ = [
 BUILTIN = ("paper_circle", "turret_tracking", "leapfrog_fallback", "swarm_large", "swarm_huge")
 RESOLVED_NAME = "scenario.resolved.toml"
 _DEG = math.pi / 180.0
+#: The model centre's in-plane spread of the simulator's rovers (m). It stands for the
+#: airframe's difference from the cuboid the fit assumes (`DetectorConfig.model_spread_m`,
+#: 0.03 m for real airframes). The simulator's UAVs are that cuboid; what is left is the
+#: fit's own scatter beyond its information, 0.017 m RMS per fix on the paper flight
+#: (`tests/test_detect_centre.py`'s flight, 3 cm range noise). 0.015 m with the fit's own
+#: covariance on top.
+SIM_MODEL_SPREAD_M = 0.015
 _IMU_MODELS = ("adis16488", "perfect")
 
 
@@ -324,7 +331,8 @@ def scenario_from_table(data: Mapping[str, Any], fname: str, source: str = "") -
         seen.add(spec.id)
         return spec
 
-    scanner = ScannerSpec(detector=replace(ScannerSpec().detector, ground_d_m=world.ground_d_m))
+    scanner = ScannerSpec(detector=replace(ScannerSpec().detector, ground_d_m=world.ground_d_m,
+                                           model_spread_m=SIM_MODEL_SPREAD_M))
 
     def members(role: str) -> list[tuple[Mapping, Where]]:
         # A group's members are named by the file's table of the group (`expand_groups`).

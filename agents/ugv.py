@@ -32,7 +32,7 @@ from swarm_relnav.laser.simulate import sweep_groups
 from swarm_relnav.laser.tracking import (
     TrackingConfig,
     TurretTracker,
-    nearest_predicted,
+    nearest_state,
     wrap_rad,
 )
 from swarm_relnav.laser.warmup import warm_up
@@ -49,9 +49,11 @@ __all__ = ["UgvAgent", "SCAN_PERIOD_S"]
 log = logging.getLogger(__name__)
 
 SCAN_PERIOD_S = SWEEP_GRID_S
-# The centre model's error common to a crossing's scans: 0.020 m, above the model centre's
-# measured mean offset (0.015 m, max 0.033 m, tests/test_detect_centre.py).
-_CENTRE_COMMON_VAR_M2 = 0.02**2
+# The centre model's error common to a crossing's scans, per axis: 0.010 m, above its
+# measured RMS over the crossings of the paper flight (the mean in-plane error of each
+# crossing's fixes: 0.0075 and 0.0048 m over 9 crossings, 37 fixes, 3 cm range noise; the
+# per-fix error, 0.017 and 0.010 m, is the scans' own and in each fix's covariance).
+_CENTRE_COMMON_VAR_M2 = 0.01**2
 
 
 class UgvAgent(Agent):
@@ -109,10 +111,10 @@ class UgvAgent(Agent):
         if s.turret == "rotate":
             return wrap_rad(s.phi0_rad + s.rate_rad_s * t)
         if self.tracker is not None:
-            target = nearest_predicted(self.uav_states.values(), t, self.traj.p_n(t))
-            if target is not None:
-                self.tracker.steer(t, target, self.traj.p_n(t) + self.pos_err_n,
-                                   self.C_err @ self.traj.C_nb(t))
+            found = nearest_state(self.uav_states.values(), t, self.traj.p_n(t))
+            if found is not None:
+                self.tracker.steer(t, found[0], self.traj.p_n(t) + self.pos_err_n,
+                                   self.C_err @ self.traj.C_nb(t), found[1].pos_std_m)
             return self.tracker.phi_s_rad
         return s.phi0_rad
 

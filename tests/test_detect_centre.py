@@ -160,3 +160,38 @@ def test_uav_on_the_ground_is_fitted_and_its_covariance_holds_the_error():
     assert errs.size >= 100
     assert np.median(errs) < 0.02 and errs.max() < 0.08
     assert nees.mean() < 3.0
+
+
+def test_model_covariance_holds_the_error_of_an_offset_prior_across_the_plane():
+    """The cut of a box turned against the plane changes with its offset d across it, and
+    d comes from the UAV's NavState. With that state 0.15 m off across the plane the
+    centre moves up to 0.11 m in the plane. Declaring the state's σ (0.15 m), the fix's
+    covariance holds that error (``d_std_m``, the fit at the two sigma points); a state
+    that claims 1 mm gets the covariance of the fit alone, which does not."""
+    pose = ObserverPose(np.array([0.0, 0.0, -0.7]), np.eye(3), 0.0, cov_pos_n=[1e-12] * 3,
+                        cov_att_n=[1e-14] * 3, sigma_phi_rad=1e-7)
+    C_ns, p_s_n = pose.scanner_pose(LaserDetector(GEOM).mount)
+    A = C_ns[:, :2]
+    nees = {0.15: [], 0.001: []}
+    for yaw in (0.4, 0.8):
+        for d_err in (-0.15, 0.15):
+            for std, out in nees.items():
+                det = LaserDetector(GEOM, DetectorConfig(ground_d_m=0.0, centre="model"))
+                boxes = [Cuboid(np.array([8.0, 0.0, -8.0]), euler_to_dcm(0.1, 0.1, yaw))]
+                p = boxes[0].p_n
+                rng = np.random.default_rng(3)
+                for k in range(40):
+                    t = k * GEOM.scan_period_s
+                    scan = simulate_sweep(GEOM, t, lambda tt: (C_ns, p_s_n),
+                                          lambda tt, b=boxes: b, ground_d_m=0.0,
+                                          beam=BeamModel(), rng=rng)
+                    state = NavState("uav1", k, t, "uav", p + d_err * C_ns[:, 2], np.zeros(3),
+                                     euler_to_quat(0.1, 0.1, yaw), np.full(3, std), "laser")
+                    for fix in det.process(scan, pose, [state]):
+                        e = A.T @ (fix.p_n - p)
+                        out.append(e @ np.linalg.solve(A.T @ fix.cov_n @ A, e))
+    with_d, without_d = np.mean(nees[0.15]), np.mean(nees[0.001])
+    print(f"offset prior: {len(nees[0.15])} fixes, in-plane NEES with the state's σ "
+          f"{with_d:.2f}, with 1 mm {without_d:.2f}")
+    assert len(nees[0.15]) >= 40
+    assert with_d < 2.0 < 3.0 < without_d

@@ -11,6 +11,8 @@ from swarm_relnav.laser.tracking import (
     TurretTracker,
     aim_rad,
     nearest_predicted,
+    nearest_state,
+    search_sweep,
     slew_rad,
     wrap_rad,
 )
@@ -53,6 +55,9 @@ def test_nearest_predicted_carries_each_state_forward():
     assert np.allclose(nearest_predicted([a, b], 1.0, np.zeros(3)), [10.0, 0.0, -5.0])
     # two seconds later uav2 is predicted at 8 m: nearer
     assert np.allclose(nearest_predicted([a, b], 3.0, np.zeros(3)), [8.0, 0.0, -5.0])
+    p, st = nearest_state([a, b], 3.0, np.zeros(3))
+    assert st is b and np.allclose(p, [8.0, 0.0, -5.0])
+    assert nearest_state([], 1.0, np.zeros(3)) is None
 
 
 def test_tracker_turns_its_plane_onto_the_target_within_the_slew_limit():
@@ -74,6 +79,60 @@ def test_tracker_turns_its_plane_onto_the_target_within_the_slew_limit():
 def test_tracking_config_rejects_bad_limits():
     for kw in ({"slew_rad_s": 0.0, "step_s": 0.025}, {"slew_rad_s": 1.0, "step_s": -1.0},
                {"slew_rad_s": 1.0, "step_s": 0.025, "dither_rad": -0.1},
-               {"slew_rad_s": 1.0, "step_s": 0.025, "dither_hz": 0.0}):
+               {"slew_rad_s": 1.0, "step_s": 0.025, "dither_hz": 0.0},
+               {"slew_rad_s": 1.0, "step_s": 0.025, "search_sigma": 0.0},
+               {"slew_rad_s": 1.0, "step_s": 0.025, "search_rate_rad_s": 0.0}):
         with pytest.raises(InputError, match=next(k for k in kw if kw[k] <= 0.0)):
             TrackingConfig(**kw)
+
+
+def test_search_sweep_widens_with_the_targets_uncertainty_across_the_line_of_sight():
+    d_n = np.array([8.0, 0.0, -4.0])               # due north, 8 m away horizontally
+    dither, hz, rate = math.radians(3.0), 3.0, math.radians(90.0)
+    # 3 sigma across (east) within the dither: the dither itself
+    assert search_sweep(d_n, np.array([5.0, 0.1, 5.0]), dither, hz, 3.0, rate) == (dither, hz)
+    # 1 m east: +-atan(3/8), at the frequency whose peak rate is the search rate
+    amp, f = search_sweep(d_n, np.array([0.1, 1.0, 0.1]), dither, hz, 3.0, rate)
+    assert amp == pytest.approx(math.atan2(3.0, 8.0))
+    assert 2.0 * math.pi * f * amp == pytest.approx(rate)
+    # along the line of sight (north) an uncertainty needs no sweep; at most a half turn
+    assert search_sweep(d_n, np.array([3.0, 0.0, 0.0]), dither, hz, 3.0, rate)[0] == dither
+    assert search_sweep(d_n, np.array([0.0, 1e5, 0.0]), dither, hz, 3.0, rate)[0] == \
+        pytest.approx(math.pi / 2, rel=1e-4)
+
+
+def test_tracker_is_unchanged_while_the_dither_covers_the_target():
+    cfg = TrackingConfig(slew_rad_s=math.pi, step_s=0.025, dither_rad=math.radians(3.0),
+                         dither_hz=3.0)
+    p_b_n, C_nb = np.zeros(3), np.eye(3)
+    target_n = np.array([6.0, 5.0, -3.0])
+    a, b = TurretTracker(cfg, 0.0), TurretTracker(cfg, 0.0)
+    for k in range(80):
+        t = 0.025 * k
+        assert a.steer(t, target_n, p_b_n, C_nb) == b.steer(t, target_n, p_b_n, C_nb,
+                                                             np.full(3, 0.05))
+    assert not b.searching
+
+
+def test_tracker_finds_a_uav_its_estimate_has_lost():
+    """The UAV's estimate is 1.5 m east of the UAV, 8 m north of the rover, with the 0.6 m
+    σ its filter reports: the dither (3 deg, 0.4 m at 8 m) never reaches the UAV, the
+    widened sweep does within two seconds and at most at the search rate."""
+    cfg = TrackingConfig(slew_rad_s=math.pi, step_s=0.025, dither_rad=math.radians(3.0),
+                         dither_hz=3.0)
+    p_b_n, C_nb = np.zeros(3), np.eye(3)
+    truth_n, est_n = np.array([8.0, 0.0, -4.0]), np.array([8.0, 1.5, -4.0])
+
+    def sides(std):
+        tracker = TurretTracker(cfg, math.atan2(1.5, 8.0))
+        out = []
+        for k in range(80):
+            phi = tracker.steer(0.025 * k, est_n, p_b_n, C_nb, std)
+            normal = np.array([-math.sin(phi), math.cos(phi), 0.0])
+            out.append(np.sign(normal @ (truth_n - p_b_n)))
+        return np.array(out), tracker
+
+    dither_only, _ = sides(None)
+    assert np.all(dither_only == dither_only[0])      # the plane never crosses the UAV
+    searched, tracker = sides(np.full(3, 0.6))
+    assert tracker.searching and np.any(searched != searched[0])

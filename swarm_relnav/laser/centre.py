@@ -298,7 +298,8 @@ def centroid_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.n
 
 def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
                  sigma_theta_rad: float, C_sb: np.ndarray, half_m: np.ndarray, d_m: float,
-                 spread_m: float, across_m: float, rounds: int = 8) -> CentreEstimate | None:
+                 spread_m: float, across_m: float, rounds: int = 8,
+                 d_std_m: float = 0.0) -> CentreEstimate | None:
     """Fit the known cuboid cut to the hits; None if the plane would miss the box.
 
     The cut polygon is placed at ``t`` and the segment's own rays are cast at
@@ -323,6 +324,14 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
         As in `centroid_centre`.
     rounds : int
         Gauss-Newton rounds at most (a round whose step is under 1 µm is the last).
+    d_std_m : float
+        σ of the prior offset ``d_m`` (m, >= 0). The cut of a box turned or tilted
+        against the plane changes with ``d``, and the fitted centre with it, not always
+        linearly (a box at 45° to the plane: the same shift for ``d ± δ``). The fit is
+        repeated at the two sigma points ``d ± d_std_m`` and the mean of the outer
+        products of their shifts from the fit at ``d`` is added to the covariance (the
+        unscented transform's second moment, Julier and Uhlmann 2004, with equal weights
+        on the two points).
     """
     ranges_m, theta_rad, sigma_r_m = _hits(ranges_m, theta_rad, sigma_r_m)
     reach = support_half_m(C_sb, half_m)
@@ -334,15 +343,34 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
                                          RETRY_CHI2)
     if not ok:
         return None
-    # Covariance of t: the fit's information Jᵀ W J, with the start's spread (half the
-    # polygon's mean radius) as a prior on a direction the rays do not pin (Gauss-Newton's
-    # covariance, Nocedal and Wright §10.3; the prior as in the information filter,
-    # Simon 2006, §6.2); the ray spacing r̄ σ_θ, which places an edge only to a ray, and
-    # the method's own spread on top.
-    prior = 1.0 / (0.5 * float(np.mean(np.hypot(poly[:, 0], poly[:, 1])))) ** 2
-    info = np.array([[a11 + prior, a12], [a12, a22 + prior]])
-    floor = spread_m**2 + (float(np.mean(ranges_m)) * sigma_theta_rad) ** 2
+    # Covariance of t: the fit's information Jᵀ W J (Gauss-Newton's covariance, Nocedal
+    # and Wright §10.3) with the information of the hits' extent along the direction it
+    # pins least, added as an independent measurement (information form, Simon 2006,
+    # §6.2); the ray spacing r̄ σ_θ, which places an edge only to a ray, and the method's
+    # own spread on top.
+    info = np.array([[a11, a12], [a12, a22]])
+    spacing2 = (float(np.mean(ranges_m)) * sigma_theta_rad) ** 2
+    # Along the direction the ranges pin least (u, the smaller eigenvalue), the hits also
+    # say where the polygon's ends are: the hit points span `span` of its extent `L`
+    # along u. Seen end to end, the centre is known to the ray spacing at either end;
+    # seen in part, it is anywhere in the part not seen, a uniform of width L - span.
+    u = np.linalg.eigh(info)[1][:, 0]
+    along = ranges_m * (u[0] * np.cos(theta_rad) + u[1] * np.sin(theta_rad))
+    extent = poly @ u
+    unseen = max(float(extent.max() - extent.min()) - float(along.max() - along.min()), 0.0)
+    info += np.outer(u, u) / (unseen**2 / 12.0 + 2.0 * spacing2)
+    floor = spread_m**2 + spacing2
     cov2 = np.linalg.inv(info) + floor * np.eye(2)
+    if d_std_m > 0.0:
+        ends = []
+        for dd in (d - d_std_m, d + d_std_m):
+            cut = box_cut(C_sb, half_m, min(max(dd, -0.9 * reach), 0.9 * reach))
+            fit = None if cut is None else _fit_cut(ranges_m, theta_rad, sigma_r_m, cut,
+                                                     rounds, RETRY_CHI2)
+            ends.append((tx, ty) if fit is None or not fit[0] else fit[1:3])
+        for ex, ey in ends:
+            dt = np.array([ex - tx, ey - ty])
+            cov2 = cov2 + 0.5 * np.outer(dt, dt)
     cov = np.zeros((3, 3))
     cov[:2, :2] = 0.5 * (cov2 + cov2.T)
     cov[2, 2] = across_m**2

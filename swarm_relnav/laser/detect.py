@@ -719,10 +719,11 @@ class LaserDetector:
             if j >= 0 and cfg.centre == "model":
                 C_sb = C_ns.T @ self._attitude(states[j])
                 d_m = float(C_ns[:, 2] @ (uav_p[j] - p_s_n))
+                d_std = float(np.hypot.reduce(C_ns[:, 2] * states[j].pos_std_m))
                 across = support_half_m(C_sb, self._half) / math.sqrt(3.0)
                 est = model_centre(r[rays], geom.theta_rad[rays], sigma_r[rays],
                                    self._sigma_theta, C_sb, self._half, d_m, cfg.model_spread_m,
-                                   across)
+                                   across, d_std_m=d_std)
                 if est is not None:
                     cen = est
                     geo = propagate_fix(cen.x_s, cen.cov_s, self.mount, pose)
