@@ -126,7 +126,7 @@ def test_uav_on_the_ground_is_fitted_and_its_covariance_holds_the_error():
     """A UAV standing on the ground 2-4 m from a scanner 0.7 m up: the ground band takes
     its lower 20 cm, leaving a few rays on its near face's top and its top face. The
     first Gauss-Newton start then sits where those rays are cast at the wrong face (the
-    fit stopped 0.2 m off, its covariance claiming 4 cm); the fit starts again from the
+    fit stopped 0.17 m off, its covariance claiming 4 cm); the fit starts again from the
     cheapest point around it. The in-plane error is then within a few centimetres and
     its covariance, from the fit's information, holds it: the mean 2-dof NEES of the
     fixes is about or below its expected 2, not 20-100."""
@@ -195,3 +195,27 @@ def test_model_covariance_holds_the_error_of_an_offset_prior_across_the_plane():
           f"{with_d:.2f}, with 1 mm {without_d:.2f}")
     assert len(nees[0.15]) >= 40
     assert with_d < 2.0 < 3.0 < without_d
+
+
+def test_offset_term_survives_a_prior_clipped_into_the_reach():
+    """A state whose offset across the plane lies beyond the box's reach is clipped to
+    90 % of it for the cut; its outer sigma point clips onto that cut and says nothing,
+    and the inner one's shift counts whole (not half, as one of two)."""
+    from swarm_relnav.laser import simulate_scan
+    from swarm_relnav.laser.centre import support_half_m
+    C_ns, p_s_n = POSE.scanner_pose(LaserDetector(GEOM).mount)
+    C_nb = euler_to_dcm(0.1, 0.1, 0.6)
+    c_s = np.array([0.0, 3.0, 0.0])
+    box = Cuboid(p_s_n + C_ns @ c_s, C_nb)
+    r = simulate_scan(GEOM, C_ns, p_s_n, [box]).ranges_m
+    rays = np.flatnonzero(~np.isnan(r))
+    reach = support_half_m(C_ns.T @ C_nb, box.half_m)
+    args = (r[rays], GEOM.theta_rad[rays], np.full(rays.size, 0.03), 1e-3, C_ns.T @ C_nb,
+            box.half_m, 1.2 * reach, 0.01, 0.2)
+    nominal = model_centre(*args)
+    inner = model_centre(*args[:6], 0.4 * reach, *args[7:])
+    with_d = model_centre(*args, d_std_m=0.5 * reach).cov_s[:2, :2]
+    shift = inner.x_s[:2] - nominal.x_s[:2]
+    assert np.linalg.norm(shift) > 1e-3
+    np.testing.assert_allclose(with_d - nominal.cov_s[:2, :2], np.outer(shift, shift),
+                               atol=1e-12)

@@ -17,9 +17,10 @@ the centre in the plane (z_s = 0) with a spread across it.
 ``centroid`` returns its covariance from per-ray range noise σ_r (radial),
 ray-angle quantisation σ_θ = θ_δ/√12 (tangential) and a centre spread (the
 estimator's own scatter, configured). ``model`` returns the fit's own: the
-inverse of its information ``Jᵀ W J`` (with the start's spread as a prior on a
-direction the rays do not pin), one ray spacing ``r̄ σ_θ`` and the configured
-spread, which stands for the airframe's difference from the cuboid.
+inverse of its information ``Jᵀ W J`` (with the hits' extent along the direction
+the ranges pin least), one ray spacing ``r̄ σ_θ``, the configured spread, which
+stands for the airframe's difference from the cuboid, and the shift of the fit
+when the centre's offset across the plane moves by its σ.
 """
 
 from __future__ import annotations
@@ -174,7 +175,8 @@ def _gauss_newton(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray,
         d2 = q2 / lam2 if lam2 > 1e-9 * lam1 else 0.0
         dx, dy = c * d1 - s * d2, s * d1 + c * d2
         # Backtracking: a step that raises the cost (the rays cast at other faces there)
-        # is halved until it lowers it, six times at most (Nocedal and Wright §3.1).
+        # is halved until it does not, six times at most (a plain decrease test, not
+        # Armijo's sufficient decrease, Nocedal and Wright §3.1).
         for _half in range(6):
             if _normal_equations(ranges_m, u0, u1, sigma_r_m, poly, tx + dx,
                                  ty + dy)[1] <= cost:
@@ -328,10 +330,12 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
         σ of the prior offset ``d_m`` (m, >= 0). The cut of a box turned or tilted
         against the plane changes with ``d``, and the fitted centre with it, not always
         linearly (a box at 45° to the plane: the same shift for ``d ± δ``). The fit is
-        repeated at the two sigma points ``d ± d_std_m`` and the mean of the outer
-        products of their shifts from the fit at ``d`` is added to the covariance (the
-        unscented transform's second moment, Julier and Uhlmann 2004, with equal weights
-        on the two points).
+        repeated at the two sigma points ``d ± d_std_m`` (``d`` the clipped ``d_m``; each
+        point clipped into the reach too)
+        and the mean of the outer products of their shifts from the fit at ``d`` is added
+        to the covariance: the unscented transform's second moment (Julier and Uhlmann
+        2004) with equal weights on the two points, taken about the nominal fit. A point
+        that clips onto the nominal cut is left out and the other one counts whole.
     """
     ranges_m, theta_rad, sigma_r_m = _hits(ranges_m, theta_rad, sigma_r_m)
     reach = support_half_m(C_sb, half_m)
@@ -343,11 +347,13 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
                                          RETRY_CHI2)
     if not ok:
         return None
-    # Covariance of t: the fit's information Jᵀ W J (Gauss-Newton's covariance, Nocedal
-    # and Wright §10.3) with the information of the hits' extent along the direction it
-    # pins least, added as an independent measurement (information form, Simon 2006,
-    # §6.2); the ray spacing r̄ σ_θ, which places an edge only to a ray, and the method's
-    # own spread on top.
+    # Covariance of t: the inverse of the fit's information Jᵀ W J (the weighted least
+    # squares estimate's asymptotic covariance, Seber and Wild, *Nonlinear Regression*,
+    # 1989, ch. 2) with the information of the hits' extent along the direction it pins
+    # least, added as an independent measurement (information form, Simon 2006, §6.2);
+    # the ray spacing r̄ σ_θ, which places an edge only to a ray, and the method's own
+    # spread on top. The extent's 2 (r̄ σ_θ)² (one spacing at either end, not the half of
+    # their sum a midpoint has) is cautious on purpose: an end ray may graze the corner.
     info = np.array([[a11, a12], [a12, a22]])
     spacing2 = (float(np.mean(ranges_m)) * sigma_theta_rad) ** 2
     # Along the direction the ranges pin least (u, the smaller eigenvalue), the hits also
@@ -358,19 +364,23 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
     along = ranges_m * (u[0] * np.cos(theta_rad) + u[1] * np.sin(theta_rad))
     extent = poly @ u
     unseen = max(float(extent.max() - extent.min()) - float(along.max() - along.min()), 0.0)
-    info += np.outer(u, u) / (unseen**2 / 12.0 + 2.0 * spacing2)
+    info += np.outer(u, u) / max(unseen**2 / 12.0 + 2.0 * spacing2, 1e-12)
     floor = spread_m**2 + spacing2
     cov2 = np.linalg.inv(info) + floor * np.eye(2)
     if d_std_m > 0.0:
-        ends = []
+        # The sigma points about the offset of the nominal cut, each clipped into the
+        # reach; a point that clips onto the nominal cut says nothing, and the other one
+        # counts whole.
+        shifts = []
         for dd in (d - d_std_m, d + d_std_m):
-            cut = box_cut(C_sb, half_m, min(max(dd, -0.9 * reach), 0.9 * reach))
+            dc = min(max(dd, -0.9 * reach), 0.9 * reach)
+            cut = None if dc == d else box_cut(C_sb, half_m, dc)
             fit = None if cut is None else _fit_cut(ranges_m, theta_rad, sigma_r_m, cut,
                                                      rounds, RETRY_CHI2)
-            ends.append((tx, ty) if fit is None or not fit[0] else fit[1:3])
-        for ex, ey in ends:
-            dt = np.array([ex - tx, ey - ty])
-            cov2 = cov2 + 0.5 * np.outer(dt, dt)
+            if fit is not None and fit[0]:
+                shifts.append(np.array([fit[1] - tx, fit[2] - ty]))
+        for dt in shifts:
+            cov2 = cov2 + np.outer(dt, dt) / len(shifts)
     cov = np.zeros((3, 3))
     cov[:2, :2] = 0.5 * (cov2 + cov2.T)
     cov[2, 2] = across_m**2
