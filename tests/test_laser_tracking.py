@@ -1,5 +1,6 @@
 """Turret tracking controller: aim, slew limit, the plane's two orientations, target choice."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -84,6 +85,12 @@ def test_tracking_config_rejects_bad_limits():
                {"slew_rad_s": 1.0, "step_s": 0.025, "search_rate_rad_s": 0.0}):
         with pytest.raises(InputError, match=next(k for k in kw if kw[k] <= 0.0)):
             TrackingConfig(**kw)
+    with pytest.raises(InputError, match="search_rate_rad_s"):
+        TrackingConfig(slew_rad_s=1.0, step_s=0.025, search_rate_rad_s=1.5)
+    # the search rate's default follows the slew limit, also through dataclasses.replace
+    cfg = TrackingConfig(slew_rad_s=1.0, step_s=0.025)
+    assert cfg.search_rate == 0.5
+    assert dataclasses.replace(cfg, slew_rad_s=3.0).search_rate == 1.5
 
 
 def test_search_sweep_widens_with_the_targets_uncertainty_across_the_line_of_sight():

@@ -24,7 +24,7 @@ at the dither's frequency would turn faster than ``search_rate_rad_s`` (default:
 the slew limit, so that the plane does not skip past a UAV between two scans): its
 frequency is lowered to keep the peak rate ``2π f A`` at that limit, and its phase is
 carried on from step to step. While the dither covers ``k σ⊥`` the sweep is the dither,
-unchanged.
+unchanged; with no dither (``dither_rad`` 0) and a σ given, the sweep is the search alone.
 """
 
 from __future__ import annotations
@@ -144,11 +144,16 @@ class TrackingConfig:
                 raise InputError(f"{name}: {getattr(self, name)} must be > 0")
         if not self.dither_rad >= 0.0:
             raise InputError(f"dither_rad: {self.dither_rad} must be >= 0")
-        if self.search_rate_rad_s is None:
-            object.__setattr__(self, "search_rate_rad_s", 0.5 * self.slew_rad_s)
-        elif not 0.0 < self.search_rate_rad_s <= self.slew_rad_s:
+        if self.search_rate_rad_s is not None and \
+                not 0.0 < self.search_rate_rad_s <= self.slew_rad_s:
             raise InputError(f"search_rate_rad_s: {self.search_rate_rad_s} must be in "
                              f"(0, slew_rad_s = {self.slew_rad_s}]")
+
+    @property
+    def search_rate(self) -> float:
+        """Peak turret rate of a widened sweep, rad/s (half the slew limit unless given)."""
+        return 0.5 * self.slew_rad_s if self.search_rate_rad_s is None \
+            else self.search_rate_rad_s
 
 
 class TurretTracker:
@@ -176,8 +181,7 @@ class TurretTracker:
         d_n = target_n - p_b_n
         d_b = C_nb.T @ d_n
         amp, hz = (c.dither_rad, c.dither_hz) if target_std_n is None else search_sweep(
-            d_n, target_std_n, c.dither_rad, c.dither_hz, c.search_sigma,
-            c.search_rate_rad_s)
+            d_n, target_std_n, c.dither_rad, c.dither_hz, c.search_sigma, c.search_rate)
         if amp <= c.dither_rad:
             self.searching = False
             want = aim_rad(d_b, t_s, c.dither_rad, c.dither_hz)
