@@ -257,6 +257,50 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
     return ok, tx, ty, a11, a12, a22
 
 
+@kernel
+def _fit_covariance(ranges_m: np.ndarray, theta_rad: np.ndarray, poly: np.ndarray,
+                    a11: float, a12: float, a22: float, sigma_theta_rad: float,
+                    spread_m: float) -> tuple[float, float, float]:
+    """In-plane covariance ``(c11, c12, c22)`` (m²) of a fit with information ``A``.
+
+    The inverse of the fit's information ``A = Jᵀ W J`` (the weighted least squares
+    estimate's asymptotic covariance, Seber and Wild, *Nonlinear Regression*, 1989, ch. 2)
+    with the information of the hits' extent along ``u``, the direction ``A`` pins least,
+    added as an independent measurement (information form, Simon 2006, §6.2): the hit
+    points span ``s`` of the polygon's extent ``L`` along u; seen end to end, the centre
+    is known to the ray spacing ``r̄ σ_θ`` at either end, seen in part it is anywhere in
+    the part not seen, a uniform of width ``L − s``: ``σ_u² = (L − s)²/12 + 2 (r̄ σ_θ)²``
+    (one spacing at either end, not the half of their sum a midpoint has: cautious on
+    purpose, an end ray may graze a corner). On top: ``(r̄ σ_θ)²``, which places an edge
+    only to a ray, and the method's own spread².
+    """
+    n = ranges_m.size
+    r_mean = 0.0
+    for i in range(n):
+        r_mean += ranges_m[i]
+    spacing2 = (r_mean / n * sigma_theta_rad) ** 2
+    # u: the eigenvector of the smaller eigenvalue, across the major axis at
+    # ang = atan2(2 a12, a11 - a22) / 2.
+    ang = 0.5 * math.atan2(2.0 * a12, a11 - a22)
+    ux, uy = -math.sin(ang), math.cos(ang)
+    lo, hi = math.inf, -math.inf
+    for i in range(n):
+        x = ranges_m[i] * (ux * math.cos(theta_rad[i]) + uy * math.sin(theta_rad[i]))
+        lo, hi = min(lo, x), max(hi, x)
+    plo, phi = math.inf, -math.inf
+    for k in range(poly.shape[0]):
+        x = ux * poly[k, 0] + uy * poly[k, 1]
+        plo, phi = min(plo, x), max(phi, x)
+    unseen = max((phi - plo) - (hi - lo), 0.0)
+    w = 1.0 / max(unseen * unseen / 12.0 + 2.0 * spacing2, 1e-12)
+    b11, b12, b22 = a11 + w * ux * ux, a12 + w * ux * uy, a22 + w * uy * uy
+    det = b11 * b22 - b12 * b12
+    floor = spread_m * spread_m + spacing2
+    if not det > 0.0:                                   # no information left: none claimed
+        return 1e6, 0.0, 1e6
+    return b22 / det + floor, -b12 / det, b11 / det + floor
+
+
 def _embed(t: tuple[float, float], cov2: tuple[float, float, float], n: int, spread_m: float,
            across_m: float, method: str) -> CentreEstimate:
     """Centre in s and its covariance: the point terms ``cov2`` / n², the spread, across."""
@@ -347,26 +391,8 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
                                          RETRY_CHI2)
     if not ok:
         return None
-    # Covariance of t: the inverse of the fit's information Jᵀ W J (the weighted least
-    # squares estimate's asymptotic covariance, Seber and Wild, *Nonlinear Regression*,
-    # 1989, ch. 2) with the information of the hits' extent along the direction it pins
-    # least, added as an independent measurement (information form, Simon 2006, §6.2);
-    # the ray spacing r̄ σ_θ, which places an edge only to a ray, and the method's own
-    # spread on top. The extent's 2 (r̄ σ_θ)² (one spacing at either end, not the half of
-    # their sum a midpoint has) is cautious on purpose: an end ray may graze the corner.
-    info = np.array([[a11, a12], [a12, a22]])
-    spacing2 = (float(np.mean(ranges_m)) * sigma_theta_rad) ** 2
-    # Along the direction the ranges pin least (u, the smaller eigenvalue), the hits also
-    # say where the polygon's ends are: the hit points span `span` of its extent `L`
-    # along u. Seen end to end, the centre is known to the ray spacing at either end;
-    # seen in part, it is anywhere in the part not seen, a uniform of width L - span.
-    u = np.linalg.eigh(info)[1][:, 0]
-    along = ranges_m * (u[0] * np.cos(theta_rad) + u[1] * np.sin(theta_rad))
-    extent = poly @ u
-    unseen = max(float(extent.max() - extent.min()) - float(along.max() - along.min()), 0.0)
-    info += np.outer(u, u) / max(unseen**2 / 12.0 + 2.0 * spacing2, 1e-12)
-    floor = spread_m**2 + spacing2
-    cov2 = np.linalg.inv(info) + floor * np.eye(2)
+    c11, c12, c22 = _fit_covariance(ranges_m, theta_rad, poly, a11, a12, a22,
+                                    sigma_theta_rad, spread_m)
     if d_std_m > 0.0:
         # The sigma points about the offset of the nominal cut, each clipped into the
         # reach; a point that clips onto the nominal cut says nothing, and the other one
@@ -378,10 +404,10 @@ def model_centre(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndar
             fit = None if cut is None else _fit_cut(ranges_m, theta_rad, sigma_r_m, cut,
                                                      rounds, RETRY_CHI2)
             if fit is not None and fit[0]:
-                shifts.append(np.array([fit[1] - tx, fit[2] - ty]))
-        for dt in shifts:
-            cov2 = cov2 + np.outer(dt, dt) / len(shifts)
-    cov = np.zeros((3, 3))
-    cov[:2, :2] = 0.5 * (cov2 + cov2.T)
-    cov[2, 2] = across_m**2
+                shifts.append((fit[1] - tx, fit[2] - ty))
+        for sx, sy in shifts:
+            c11 += sx * sx / len(shifts)
+            c12 += sx * sy / len(shifts)
+            c22 += sy * sy / len(shifts)
+    cov = np.array([[c11, c12, 0.0], [c12, c22, 0.0], [0.0, 0.0, across_m**2]])
     return CentreEstimate(np.array([tx, ty, 0.0]), cov, "model")
