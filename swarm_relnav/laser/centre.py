@@ -128,45 +128,23 @@ def _normal_equations(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray,
 
 
 @kernel
-def _missed(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray, poly: np.ndarray, tx: float,
-            ty: float) -> bool:
-    """True when some ray does not meet ``poly`` shifted by ``(tx, ty)``."""
-    n_vert = poly.shape[0]
-    for i in range(ranges_m.size):
-        hit = False
-        for k in range(n_vert):
-            ax, ay = poly[k, 0] + tx, poly[k, 1] + ty
-            nxt = (k + 1) % n_vert
-            ex, ey = poly[nxt, 0] - poly[k, 0], poly[nxt, 1] - poly[k, 1]
-            den = u0[i] * ey - u1[i] * ex
-            if den == 0.0:
-                continue
-            s_par = (ax * u1[i] - ay * u0[i]) / den
-            if -1e-9 <= s_par <= 1.0 + 1e-9 and (ax * ey - ay * ex) / den > 0.0:
-                hit = True
-                break
-        if not hit:
-            return True
-    return False
-
-
-@kernel
 def _gauss_newton(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray,
                   sigma_r_m: np.ndarray, poly: np.ndarray, rounds: int, tx: float,
-                  ty: float) -> tuple[bool, float, float, float, float, float, float]:
-    """Gauss-Newton from ``(tx, ty)``: ``(ok, tx, ty, cost, a11, a12, a22)`` at the end."""
+                  ty: float) -> tuple[bool, float, float, float, int, float, float, float]:
+    """Gauss-Newton from ``(tx, ty)``: ``(ok, tx, ty, cost, m, a11, a12, a22)`` at the end,
+    ``m`` the rays that meet the polygon there."""
     for _ in range(rounds):
         m, cost, a11, a12, a22, g1, g2 = _normal_equations(ranges_m, u0, u1, sigma_r_m,
                                                            poly, tx, ty)
         if m == 0:
-            return False, tx, ty, math.inf, 0.0, 0.0, 0.0
+            return False, tx, ty, math.inf, 0, 0.0, 0.0, 0.0
         # Solve the 2x2 normal equations in their eigenbasis; a direction whose
         # eigenvalue is under 1e-9 of the largest is not pinned and does not move.
         half_tr, half_diff = 0.5 * (a11 + a22), 0.5 * (a11 - a22)
         root = math.hypot(half_diff, a12)
         lam1, lam2 = half_tr + root, half_tr - root
         if lam1 <= 0.0:
-            return False, tx, ty, math.inf, 0.0, 0.0, 0.0
+            return False, tx, ty, math.inf, 0, 0.0, 0.0, 0.0
         ang = 0.5 * math.atan2(2.0 * a12, a11 - a22)
         c, s = math.cos(ang), math.sin(ang)
         q1 = c * g1 + s * g2
@@ -192,8 +170,8 @@ def _gauss_newton(ranges_m: np.ndarray, u0: np.ndarray, u1: np.ndarray,
     m, cost, a11, a12, a22, _g1, _g2 = _normal_equations(ranges_m, u0, u1, sigma_r_m, poly,
                                                          tx, ty)
     if m == 0:
-        return False, tx, ty, math.inf, 0.0, 0.0, 0.0
-    return True, tx, ty, cost, a11, a12, a22
+        return False, tx, ty, math.inf, 0, 0.0, 0.0, 0.0
+    return True, tx, ty, cost, m, a11, a12, a22
 
 
 @kernel
@@ -232,11 +210,11 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
     radius /= n_vert
     grow = 1.0 + 0.5 * radius / math.hypot(mx, my)
     sx, sy = mx * grow, my * grow
-    ok, tx, ty, cost, a11, a12, a22 = _gauss_newton(ranges_m, u0, u1, sigma_r_m, poly,
-                                                    rounds, sx, sy)
+    ok, tx, ty, cost, m, a11, a12, a22 = _gauss_newton(ranges_m, u0, u1, sigma_r_m, poly,
+                                                       rounds, sx, sy)
     if ok and cost <= retry_chi2 * n:
         return True, tx, ty, a11, a12, a22
-    if ok and _missed(ranges_m, u0, u1, poly, tx, ty):
+    if ok and m < n:
         # Some rays pass by the polygon's edge: a fit off by about a ray spacing at a
         # grazing corner, not one cast at the wrong face.
         return True, tx, ty, a11, a12, a22
@@ -250,8 +228,8 @@ def _fit_cut(ranges_m: np.ndarray, theta_rad: np.ndarray, sigma_r_m: np.ndarray,
             c = _normal_equations(ranges_m, u0, u1, sigma_r_m, poly, px, py)[1]
             if c < best:
                 best, bx, by = c, px, py
-    ok2, tx2, ty2, cost2, b11, b12, b22 = _gauss_newton(ranges_m, u0, u1, sigma_r_m, poly,
-                                                        rounds, bx, by)
+    ok2, tx2, ty2, cost2, _m2, b11, b12, b22 = _gauss_newton(ranges_m, u0, u1, sigma_r_m,
+                                                             poly, rounds, bx, by)
     if ok2 and cost2 < cost:
         ok, tx, ty, a11, a12, a22 = ok2, tx2, ty2, b11, b12, b22
     return ok, tx, ty, a11, a12, a22
