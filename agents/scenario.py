@@ -54,9 +54,9 @@ _DEG = math.pi / 180.0
 #: The model centre's in-plane spread of the simulator's rovers (m). It stands for the
 #: airframe's difference from the cuboid the fit assumes (`DetectorConfig.model_spread_m`,
 #: 0.03 m for real airframes). The simulator's UAVs are that cuboid; what is left is the
-#: fit's own scatter beyond its information, 0.017 m RMS per fix on the paper flight
-#: (`tests/test_detect_centre.py`'s flight, 3 cm range noise). 0.015 m with the fit's own
-#: covariance on top.
+#: fit's scatter beyond its own covariance: the in-plane error is 0.017 / 0.010 m RMS per
+#: fix in a paper flight like `tests/test_detect_centre.py`'s (3 cm range noise), whose
+#: in-plane NEES with a 0.01 m spread is 0.7-0.9 of its expected 2; 0.015 m keeps a margin.
 SIM_MODEL_SPREAD_M = 0.015
 _IMU_MODELS = ("adis16488", "perfect")
 
